@@ -1,0 +1,99 @@
+//! Command-line syntax. These structs only say what may be typed; `run` functions turn
+//! them into typed settings.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// canter: anatomically layered, animatable 3D horses from a handful of measurements.
+#[derive(Parser, Debug)]
+#[command(name = "canter", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run the main job on the bundled example: load the canonical horse, print its
+    /// summary, write renders.
+    Demo(DemoArgs),
+    /// Build or inspect the canonical model.
+    #[command(subcommand)]
+    Canonical(CanonicalCommand),
+    /// Render a model to a PNG with the built-in software renderer.
+    Render(RenderArgs),
+}
+
+/// `canter demo`.
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Directory for the renders and files the demo writes.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// The canonical model to use (default: canonical/horse.glb).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// `canter canonical ...`.
+#[derive(Subcommand, Debug)]
+pub enum CanonicalCommand {
+    /// Build the canonical model from its spec into a GLB file.
+    Build(BuildArgs),
+    /// Print the model's counts and checks.
+    Info(InfoArgs),
+}
+
+/// `canter canonical build`.
+#[derive(Args, Debug)]
+pub struct BuildArgs {
+    /// Spec directory (default: canonical/horse).
+    #[arg(long)]
+    pub spec: Option<PathBuf>,
+    /// Output GLB (default: canonical/horse.glb).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `canter canonical info`.
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// The model (default: canonical/horse.glb).
+    pub model: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `canter render`.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// The model, a GLB written by canter.
+    pub model: PathBuf,
+    /// side, front, top or three-quarter.
+    #[arg(long, default_value = "side")]
+    pub view: String,
+    /// Comma-separated layers: skin, bones, muscles, tissue, markers, features, zones, segments.
+    #[arg(long, default_value = "skin")]
+    pub layers: String,
+    /// The PNG to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Image width, pixels.
+    #[arg(long, default_value_t = 1600)]
+    pub width: u32,
+    /// Image height, pixels.
+    #[arg(long, default_value_t = 1000)]
+    pub height: u32,
+    /// A caption drawn in the corner.
+    #[arg(long)]
+    pub caption: Option<String>,
+}

@@ -1,0 +1,115 @@
+//! `canter canonical build` and `canter canonical info`.
+
+use super::args::{BuildArgs, CanonicalCommand, InfoArgs};
+use super::paths;
+use anyhow::Context;
+use canter::canonical::Stage;
+use canter::model::CanonicalInfo;
+use std::io::Write;
+
+/// Runs a `canonical` subcommand.
+pub fn run(cmd: CanonicalCommand, out: &mut dyn Write) -> anyhow::Result<()> {
+    match cmd {
+        CanonicalCommand::Build(a) => build(&a, out),
+        CanonicalCommand::Info(a) => info(&a, out),
+    }
+}
+
+fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let spec_dir = a
+        .spec
+        .clone()
+        .unwrap_or_else(|| paths::bundled("canonical/horse"));
+    let target = a
+        .out
+        .clone()
+        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let started = std::time::Instant::now();
+    let spec = canter::spec::Spec::load(&spec_dir)?;
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(1000)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {msg:>10} [{bar:40}] {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    // Rough shares of the build time per stage, for one smooth bar.
+    let span = |s: Stage| match s {
+        Stage::Spec => (0.0, 0.01),
+        Stage::Components => (0.01, 0.03),
+        Stage::Skin => (0.03, 0.35),
+        Stage::Relax => (0.35, 0.85),
+        Stage::Features => (0.85, 0.95),
+        Stage::Zones => (0.95, 1.0),
+    };
+    let model = canter::canonical::build(&spec, &|s, f| {
+        let (a, b) = span(s);
+        bar.set_message(s.label());
+        bar.set_position(((a + (b - a) * f) * 1000.0) as u64);
+    })
+    .with_context(|| {
+        format!(
+            "cannot build the canonical model from {}",
+            spec_dir.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    let bytes = canter::glb::write(&model)?;
+    paths::write_atomic(&target, &bytes)?;
+    let info = model.info();
+    if a.json {
+        serde_json::to_writer_pretty(&mut *out, &info)?;
+        writeln!(out)?;
+    } else {
+        writeln!(
+            out,
+            "built {} in {:.1} s: {} ({:.1} MB)",
+            info.name,
+            started.elapsed().as_secs_f64(),
+            target.display(),
+            bytes.len() as f64 / 1e6
+        )?;
+        print_info(&info, out)?;
+    }
+    Ok(())
+}
+
+fn info(a: &InfoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let path = a
+        .model
+        .clone()
+        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let model = paths::load_model(&path)?;
+    let info = model.info();
+    if a.json {
+        serde_json::to_writer_pretty(&mut *out, &info)?;
+        writeln!(out)?;
+    } else {
+        print_info(&info, out)?;
+    }
+    Ok(())
+}
+
+/// The human form of [`CanonicalInfo`].
+pub fn print_info(i: &CanonicalInfo, out: &mut dyn Write) -> anyhow::Result<()> {
+    let yes = |b: bool| if b { "yes" } else { "NO" };
+    writeln!(out, "canonical {}", i.name)?;
+    writeln!(out, "  segments          {:>7}", i.segments)?;
+    writeln!(out, "  bones             {:>7}", i.bones)?;
+    writeln!(out, "  muscles           {:>7}", i.muscles)?;
+    writeln!(out, "  tissues           {:>7}", i.tissues)?;
+    writeln!(out, "  skin vertices     {:>7}", i.skin_vertices)?;
+    writeln!(out, "  skin triangles    {:>7}", i.skin_triangles)?;
+    writeln!(out, "  feature vertices  {:>7}", i.feature_vertices)?;
+    writeln!(out, "  marker vertices   {:>7}", i.marker_vertices)?;
+    writeln!(out, "  zones             {:>7}", i.zones)?;
+    writeln!(out, "  watertight        {:>7}", yes(i.watertight))?;
+    writeln!(out, "  manifold          {:>7}", yes(i.manifold))?;
+    writeln!(out, "  withers height    {:>7.3} m", i.withers_height_m)?;
+    writeln!(out, "  body length       {:>7.3} m", i.body_length_m)?;
+    writeln!(out, "  skin volume       {:>7.3} m3", i.skin_volume_m3)?;
+    Ok(())
+}

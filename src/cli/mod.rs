@@ -1,0 +1,21 @@
+//! The `canter` command line: argument structs (syntax only) and one `run` per command,
+//! each writing to the `out` it is given. All the work is done by library functions.
+
+pub mod args;
+mod canonical;
+mod demo;
+mod paths;
+mod render;
+
+pub use args::{Cli, Command};
+
+use std::io::Write;
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Demo(a) => demo::run(&a, out),
+        Command::Canonical(c) => canonical::run(c, out),
+        Command::Render(a) => render::run(&a, out),
+    }
+}

@@ -1,0 +1,322 @@
+//! A bounding-volume hierarchy over triangles, for the two queries the canonical builder
+//! needs: the nearest ray hit (feature vertices, §2: rays shot from components along their
+//! normals to the skin) and the closest point (marker vertices, §2: anchored to the closest
+//! point of the nearest bone or muscle surface).
+
+use super::mesh::TriMesh;
+use glam::DVec3;
+
+/// A ray hit: distance along the (unit) direction, the triangle, and barycentrics (u, v)
+/// of the hit for the triangle's second and third corners.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayHit {
+    /// Distance from the ray origin to the hit.
+    pub t: f64,
+    /// Index of the triangle hit, in the order given to [`Bvh::new`].
+    pub triangle: u32,
+    /// Barycentric weight of the triangle's second corner.
+    pub u: f64,
+    /// Barycentric weight of the triangle's third corner.
+    pub v: f64,
+}
+
+/// The closest point on the triangles to a query point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosestPoint {
+    /// The point on the surface.
+    pub point: DVec3,
+    /// Its distance to the query.
+    pub distance: f64,
+    /// The triangle it lies on.
+    pub triangle: u32,
+}
+
+#[derive(Clone, Debug)]
+struct Node {
+    lo: DVec3,
+    hi: DVec3,
+    /// Leaf: first triangle index into `order`, count > 0. Inner: left child at `start`,
+    /// right child at `start + 1`... stored as explicit children.
+    start: u32,
+    count: u32,
+    left: u32,
+    right: u32,
+}
+
+/// A median-split BVH over a triangle soup.
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    tris: Vec<[DVec3; 3]>,
+    order: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+const LEAF: usize = 4;
+
+impl Bvh {
+    /// Builds the hierarchy over all triangles of `mesh`.
+    pub fn new(mesh: &TriMesh) -> Self {
+        let tris: Vec<[DVec3; 3]> = (0..mesh.triangles.len()).map(|t| mesh.corners(t)).collect();
+        let mut order: Vec<u32> = (0..tris.len() as u32).collect();
+        let centroids: Vec<DVec3> = tris.iter().map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
+        let mut nodes = Vec::new();
+        if !tris.is_empty() {
+            build(&tris, &centroids, &mut order, 0, tris.len(), &mut nodes);
+        }
+        Self { tris, order, nodes }
+    }
+
+    /// Number of triangles indexed.
+    pub fn len(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// True when there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.tris.is_empty()
+    }
+
+    /// The nearest hit along `dir` (need not be unit) within `max_t` (in units of |dir|
+    /// normalised), ignoring hits closer than `min_t`.
+    pub fn cast_ray(&self, origin: DVec3, dir: DVec3, min_t: f64, max_t: f64) -> Option<RayHit> {
+        let dir = dir.normalize_or_zero();
+        if self.nodes.is_empty() || dir == DVec3::ZERO {
+            return None;
+        }
+        let inv = DVec3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
+        let mut best: Option<RayHit> = None;
+        let mut limit = max_t;
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            if !slab(node.lo, node.hi, origin, inv, limit) {
+                continue;
+            }
+            if node.count > 0 {
+                for &ti in &self.order[node.start as usize..(node.start + node.count) as usize] {
+                    if let Some((t, u, v)) = ray_triangle(origin, dir, &self.tris[ti as usize]) {
+                        if t >= min_t && t < limit {
+                            limit = t;
+                            best = Some(RayHit {
+                                t,
+                                triangle: ti,
+                                u,
+                                v,
+                            });
+                        }
+                    }
+                }
+            } else {
+                stack.push(node.left);
+                stack.push(node.right);
+            }
+        }
+        best
+    }
+
+    /// The closest point on any triangle to `p`, searching no farther than `max_dist`.
+    pub fn closest_point(&self, p: DVec3, max_dist: f64) -> Option<ClosestPoint> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best: Option<ClosestPoint> = None;
+        let mut limit2 = max_dist * max_dist;
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            let d = p.clamp(node.lo, node.hi) - p;
+            if d.length_squared() > limit2 {
+                continue;
+            }
+            if node.count > 0 {
+                for &ti in &self.order[node.start as usize..(node.start + node.count) as usize] {
+                    let q = closest_on_triangle(p, &self.tris[ti as usize]);
+                    let d2 = (q - p).length_squared();
+                    if d2 <= limit2 {
+                        limit2 = d2;
+                        best = Some(ClosestPoint {
+                            point: q,
+                            distance: d2.sqrt(),
+                            triangle: ti,
+                        });
+                    }
+                }
+            } else {
+                // Visit the nearer child first so the bound shrinks sooner.
+                let (a, b) = (
+                    &self.nodes[node.left as usize],
+                    &self.nodes[node.right as usize],
+                );
+                let da = (p.clamp(a.lo, a.hi) - p).length_squared();
+                let db = (p.clamp(b.lo, b.hi) - p).length_squared();
+                if da < db {
+                    stack.push(node.right);
+                    stack.push(node.left);
+                } else {
+                    stack.push(node.left);
+                    stack.push(node.right);
+                }
+            }
+        }
+        best
+    }
+}
+
+fn build(
+    tris: &[[DVec3; 3]],
+    centroids: &[DVec3],
+    order: &mut [u32],
+    start: usize,
+    end: usize,
+    nodes: &mut Vec<Node>,
+) -> u32 {
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for &i in &order[start..end] {
+        for p in &tris[i as usize] {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+    }
+    let me = nodes.len() as u32;
+    nodes.push(Node {
+        lo,
+        hi,
+        start: start as u32,
+        count: 0,
+        left: 0,
+        right: 0,
+    });
+    if end - start <= LEAF {
+        nodes[me as usize].count = (end - start) as u32;
+        return me;
+    }
+    let ext = hi - lo;
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let mid = (start + end) / 2;
+    order[start..end].select_nth_unstable_by(mid - start, |a, b| {
+        centroids[*a as usize][axis]
+            .total_cmp(&centroids[*b as usize][axis])
+            .then(a.cmp(b))
+    });
+    let left = build(tris, centroids, order, start, mid, nodes);
+    let right = build(tris, centroids, order, mid, end, nodes);
+    nodes[me as usize].left = left;
+    nodes[me as usize].right = right;
+    me
+}
+
+fn slab(lo: DVec3, hi: DVec3, o: DVec3, inv: DVec3, max_t: f64) -> bool {
+    let t1 = (lo - o) * inv;
+    let t2 = (hi - o) * inv;
+    let tmin = t1.min(t2).max_element().max(0.0);
+    let tmax = t1.max(t2).min_element().min(max_t);
+    // NaN from 0 * inf (ray in a slab plane) compares false: treat as a hit to stay safe.
+    tmin <= tmax || tmin.is_nan() || tmax.is_nan()
+}
+
+/// Möller–Trumbore, two-sided. Returns (t, u, v).
+fn ray_triangle(o: DVec3, d: DVec3, tri: &[DVec3; 3]) -> Option<(f64, f64, f64)> {
+    let e1 = tri[1] - tri[0];
+    let e2 = tri[2] - tri[0];
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-15 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = o - tri[0];
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    Some((e2.dot(q) * inv, u, v))
+}
+
+/// Closest point on a triangle (Ericson, Real-Time Collision Detection §5.1.5).
+pub fn closest_on_triangle(p: DVec3, tri: &[DVec3; 3]) -> DVec3 {
+    let [a, b, c] = *tri;
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::shapes;
+    use proptest::prelude::*;
+
+    fn sphere() -> TriMesh {
+        shapes::ellipsoid(DVec3::ZERO, DVec3::ONE, 64, 32)
+    }
+
+    #[test]
+    fn ray_from_centre_hits_the_unit_sphere_at_one() {
+        let b = Bvh::new(&sphere());
+        for d in [DVec3::X, DVec3::new(0.3, -0.5, 0.8), -DVec3::Z] {
+            let h = b.cast_ray(DVec3::ZERO, d, 0.0, 10.0).expect("hit");
+            assert!((h.t - 1.0).abs() < 0.01, "{h:?}");
+        }
+        assert!(
+            b.cast_ray(DVec3::new(0.0, 5.0, 0.0), DVec3::X, 0.0, 10.0)
+                .is_none()
+        );
+        assert!(b.cast_ray(DVec3::ZERO, DVec3::X, 0.0, 0.5).is_none());
+    }
+
+    proptest! {
+        #[test]
+        fn closest_point_matches_brute_force(x in -2.0f64..2.0, y in -2.0f64..2.0, z in -2.0f64..2.0) {
+            let m = shapes::ellipsoid(DVec3::ZERO, DVec3::new(1.0, 0.5, 0.7), 16, 8);
+            let b = Bvh::new(&m);
+            let p = DVec3::new(x, y, z);
+            let brute = (0..m.triangles.len())
+                .map(|t| (closest_on_triangle(p, &m.corners(t)) - p).length())
+                .fold(f64::INFINITY, f64::min);
+            let got = b.closest_point(p, 100.0).expect("some");
+            prop_assert!((got.distance - brute).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,392 @@
+//! Indexed triangle meshes, their normals, and the topology checks that `canonical info`
+//! reports (closed, 2-manifold, connected).
+
+use glam::{DMat4, DVec3};
+use std::collections::HashMap;
+
+/// An indexed triangle mesh: positions and counter-clockwise (outward) triangles.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions, metres, in the frame the owner names.
+    pub positions: Vec<DVec3>,
+    /// Triangles as indices into `positions`, counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// What the edge and vertex structure of a mesh says about it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct MeshTopology {
+    /// Every edge is shared by exactly two triangles: the mesh bounds a volume.
+    pub watertight: bool,
+    /// Every edge has at most two triangles, used in opposite directions, and every
+    /// vertex's triangles form a single fan: the surface is locally a disc everywhere.
+    pub manifold: bool,
+    /// Number of edge-connected pieces.
+    pub components: usize,
+    /// Edges used by one triangle only.
+    pub boundary_edges: usize,
+    /// Edges used by more than two triangles, or twice in the same direction.
+    pub nonmanifold_edges: usize,
+    /// Vertices whose triangle fan is split into more than one piece.
+    pub nonmanifold_vertices: usize,
+    /// Euler characteristic V - E + F over the used vertices.
+    pub euler: i64,
+}
+
+impl TriMesh {
+    /// A mesh from positions and triangles.
+    pub fn new(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Self {
+        Self {
+            positions,
+            triangles,
+        }
+    }
+
+    /// Appends `other`, re-indexing its triangles.
+    pub fn append(&mut self, other: &TriMesh) {
+        let base = self.positions.len() as u32;
+        self.positions.extend_from_slice(&other.positions);
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
+    }
+
+    /// The mesh with every position mapped by `m` (an affine transform). A transform with a
+    /// negative determinant (a mirror) also flips the winding so triangles stay outward.
+    pub fn transformed(&self, m: &DMat4) -> TriMesh {
+        let positions = self
+            .positions
+            .iter()
+            .map(|p| m.transform_point3(*p))
+            .collect();
+        let flip = m.determinant() < 0.0;
+        let triangles = self
+            .triangles
+            .iter()
+            .map(|t| if flip { [t[0], t[2], t[1]] } else { *t })
+            .collect();
+        TriMesh {
+            positions,
+            triangles,
+        }
+    }
+
+    /// The three corner positions of triangle `t`.
+    pub fn corners(&self, t: usize) -> [DVec3; 3] {
+        let [a, b, c] = self.triangles[t];
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
+    }
+
+    /// Area-weighted unit normal of each triangle (zero for a degenerate one).
+    pub fn face_normals(&self) -> Vec<DVec3> {
+        (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.corners(t);
+                (b - a).cross(c - a).normalize_or_zero()
+            })
+            .collect()
+    }
+
+    /// Unit vertex normals, averaged from adjacent faces weighted by area.
+    pub fn vertex_normals(&self) -> Vec<DVec3> {
+        let mut n = vec![DVec3::ZERO; self.positions.len()];
+        for t in 0..self.triangles.len() {
+            let [a, b, c] = self.corners(t);
+            let fn_ = (b - a).cross(c - a);
+            for &i in &self.triangles[t] {
+                n[i as usize] += fn_;
+            }
+        }
+        n.iter().map(|v| v.normalize_or_zero()).collect()
+    }
+
+    /// Signed volume enclosed (positive for an outward-wound closed mesh).
+    pub fn volume(&self) -> f64 {
+        (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.corners(t);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Total surface area.
+    pub fn area(&self) -> f64 {
+        (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.corners(t);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum()
+    }
+
+    /// Axis-aligned bounds (min, max); `None` for an empty mesh.
+    pub fn bounds(&self) -> Option<(DVec3, DVec3)> {
+        let first = *self.positions.first()?;
+        Some(
+            self.positions
+                .iter()
+                .fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p))),
+        )
+    }
+
+    /// Each vertex's neighbours through triangle edges, sorted and without duplicates.
+    pub fn vertex_neighbours(&self) -> Vec<Vec<u32>> {
+        let mut nb: Vec<Vec<u32>> = vec![Vec::new(); self.positions.len()];
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                nb[a as usize].push(b);
+                nb[b as usize].push(a);
+            }
+        }
+        for v in &mut nb {
+            v.sort_unstable();
+            v.dedup();
+        }
+        nb
+    }
+
+    /// Label of the edge-connected piece of each triangle, numbered from 0 in order of
+    /// first appearance, and the number of pieces.
+    pub fn triangle_components(&self) -> (Vec<u32>, usize) {
+        let mut parent: Vec<u32> = (0..self.positions.len() as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        for t in &self.triangles {
+            for k in 1..3 {
+                let (a, b) = (find(&mut parent, t[0]), find(&mut parent, t[k]));
+                if a != b {
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+        }
+        let mut label: HashMap<u32, u32> = HashMap::new();
+        let labels = self
+            .triangles
+            .iter()
+            .map(|t| {
+                let r = find(&mut parent, t[0]);
+                let n = label.len() as u32;
+                *label.entry(r).or_insert(n)
+            })
+            .collect();
+        (labels, label.len())
+    }
+
+    /// Keeps only the triangles of the largest connected piece (by triangle count) and drops
+    /// the vertices no triangle uses. Returns the old index of each kept vertex.
+    pub fn keep_largest_component(&mut self) -> Vec<u32> {
+        let (labels, n) = self.triangle_components();
+        let mut counts = vec![0usize; n];
+        for &l in &labels {
+            counts[l as usize] += 1;
+        }
+        let best = (0..n)
+            .max_by_key(|&i| (counts[i], std::cmp::Reverse(i)))
+            .unwrap_or(0) as u32;
+        let kept: Vec<[u32; 3]> = self
+            .triangles
+            .iter()
+            .zip(&labels)
+            .filter(|(_, l)| **l == best)
+            .map(|(t, _)| *t)
+            .collect();
+        self.triangles = kept;
+        self.compact()
+    }
+
+    /// Drops unused vertices, renumbering triangles. Returns the old index of each kept vertex.
+    pub fn compact(&mut self) -> Vec<u32> {
+        let mut map = vec![u32::MAX; self.positions.len()];
+        let mut old = Vec::new();
+        for t in &mut self.triangles {
+            for i in t.iter_mut() {
+                if map[*i as usize] == u32::MAX {
+                    map[*i as usize] = old.len() as u32;
+                    old.push(*i);
+                }
+                *i = map[*i as usize];
+            }
+        }
+        self.positions = old.iter().map(|&i| self.positions[i as usize]).collect();
+        old
+    }
+
+    /// Checks edges and vertex fans: see [`MeshTopology`].
+    pub fn topology(&self) -> MeshTopology {
+        // Directed edge counts: a manifold, consistently oriented closed mesh uses each
+        // undirected edge exactly once in each direction.
+        let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+                if a < b { e.0 += 1 } else { e.1 += 1 }
+            }
+        }
+        let mut boundary = 0;
+        let mut nonmanifold = 0;
+        for &(f, r) in edges.values() {
+            match (f, r) {
+                (1, 1) => {}
+                (1, 0) | (0, 1) => boundary += 1,
+                _ => nonmanifold += 1,
+            }
+        }
+        // Vertex fans: the triangles around a vertex must be one edge-connected fan.
+        let mut around: Vec<Vec<u32>> = vec![Vec::new(); self.positions.len()];
+        for (i, t) in self.triangles.iter().enumerate() {
+            for &v in t {
+                around[v as usize].push(i as u32);
+            }
+        }
+        let mut bad_vertices = 0;
+        let mut used = 0i64;
+        for (v, tris) in around.iter().enumerate() {
+            if tris.is_empty() {
+                continue;
+            }
+            used += 1;
+            // Link: for each triangle at v, the two other corners form a link edge.
+            let mut link: HashMap<u32, Vec<u32>> = HashMap::new();
+            for &t in tris {
+                let tri = self.triangles[t as usize];
+                let others: Vec<u32> = tri.iter().copied().filter(|&x| x != v as u32).collect();
+                if others.len() == 2 {
+                    link.entry(others[0]).or_default().push(others[1]);
+                    link.entry(others[1]).or_default().push(others[0]);
+                }
+            }
+            // Count connected pieces of the link graph.
+            let mut seen: HashMap<u32, bool> = link.keys().map(|&k| (k, false)).collect();
+            let mut pieces = 0;
+            let mut keys: Vec<u32> = link.keys().copied().collect();
+            keys.sort_unstable();
+            for k in keys {
+                if seen[&k] {
+                    continue;
+                }
+                pieces += 1;
+                let mut stack = vec![k];
+                while let Some(x) = stack.pop() {
+                    if let Some(s) = seen.get_mut(&x) {
+                        if *s {
+                            continue;
+                        }
+                        *s = true;
+                    }
+                    for &y in &link[&x] {
+                        if !seen[&y] {
+                            stack.push(y);
+                        }
+                    }
+                }
+            }
+            if pieces != 1 {
+                bad_vertices += 1;
+            }
+        }
+        let (_, components) = self.triangle_components();
+        MeshTopology {
+            watertight: boundary == 0 && nonmanifold == 0,
+            manifold: nonmanifold == 0 && bad_vertices == 0,
+            components,
+            boundary_edges: boundary,
+            nonmanifold_edges: nonmanifold,
+            nonmanifold_vertices: bad_vertices,
+            euler: used - edges.len() as i64 + self.triangles.len() as i64,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::shapes;
+
+    #[test]
+    fn ellipsoid_is_closed_manifold_and_has_the_right_volume() {
+        let m = shapes::ellipsoid(DVec3::ZERO, DVec3::new(1.0, 2.0, 3.0), 48, 24);
+        let t = m.topology();
+        assert!(t.watertight && t.manifold, "{t:?}");
+        assert_eq!(t.components, 1);
+        assert_eq!(t.euler, 2);
+        let exact = 4.0 / 3.0 * std::f64::consts::PI * 6.0;
+        assert!((m.volume() - exact).abs() / exact < 0.02, "{}", m.volume());
+    }
+
+    #[test]
+    fn an_open_mesh_is_not_watertight_and_a_bowtie_is_not_manifold() {
+        let quad = TriMesh::new(
+            vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::new(1.0, 1.0, 0.0)],
+            vec![[0, 1, 2], [1, 3, 2]],
+        );
+        let t = quad.topology();
+        assert!(!t.watertight);
+        assert_eq!(t.boundary_edges, 4);
+        // Two tetrahedra sharing one vertex: closed but not manifold at that vertex.
+        let tet = shapes::ellipsoid(DVec3::ZERO, DVec3::ONE, 3, 2);
+        let mut two = tet.clone();
+        let mut other = tet.clone();
+        for p in &mut other.positions {
+            *p = -*p + DVec3::new(0.0, 0.0, 2.0);
+        }
+        // Weld the top pole of `tet` to the mirrored pole of `other`.
+        two.append(&other);
+        let n = tet.positions.len() as u32;
+        let top = (0..n)
+            .find(|&i| tet.positions[i as usize].z > 0.99)
+            .expect("pole");
+        let bottom = (0..n)
+            .find(|&i| other.positions[i as usize].z < 1.01)
+            .expect("pole");
+        for t in two.triangles.iter_mut().skip(tet.triangles.len()) {
+            for i in t.iter_mut() {
+                if *i == bottom + n {
+                    *i = top;
+                }
+            }
+        }
+        let t = two.topology();
+        assert!(t.watertight, "{t:?}");
+        assert!(!t.manifold, "{t:?}");
+        assert_eq!(t.nonmanifold_vertices, 1);
+    }
+
+    #[test]
+    fn mirror_transform_keeps_outward_winding() {
+        let m = shapes::ellipsoid(DVec3::new(1.0, 0.0, 0.0), DVec3::ONE, 16, 8);
+        let mirrored = m.transformed(&DMat4::from_scale(DVec3::new(-1.0, 1.0, 1.0)));
+        assert!(mirrored.volume() > 0.0);
+        assert!((mirrored.volume() - m.volume()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn largest_component_is_kept() {
+        let mut m = shapes::ellipsoid(DVec3::ZERO, DVec3::ONE, 16, 8);
+        m.append(&shapes::ellipsoid(
+            DVec3::new(5.0, 0.0, 0.0),
+            DVec3::splat(0.1),
+            6,
+            4,
+        ));
+        let before = m.positions.len();
+        m.keep_largest_component();
+        assert!(m.positions.len() < before);
+        assert_eq!(m.topology().components, 1);
+        assert!(m.bounds().expect("bounds").1.x < 1.01);
+    }
+}

@@ -1,0 +1,581 @@
+//! The canonical model as glTF 2.0 binary (GLB), written with `gltf::json` and read back.
+//!
+//! Layout: a node `canter:<name>` holds the node `skin` (mesh `skin` in world coordinates,
+//! with custom vertex attributes `_ZONE` and `_FEATURE`), the segment hierarchy as nodes
+//! `segment:<name>` (joint at the node origin, the bone mesh in the node's frame, tissue
+//! ellipsoids as child nodes `tissue:<name>` scaling a unit sphere), a node `muscles` with
+//! one node `muscle:<name>` per muscle (rest surface, world coordinates) and a node
+//! `markers` with one node `marker:<id>` per marker at its position. The model's structure
+//! (segments, muscles, tissue, anchors of feature and marker vertices, zones) is stored in
+//! the root `extras` under `canter`, so [`read`] restores the model exactly as it was
+//! written (geometry at f32 precision).
+
+use crate::geometry::TriMesh;
+use crate::model::{Bone, Canonical, Feature, Marker, Muscle, Segment, SkinMesh, Tissue, Zone};
+use glam::{DVec3, Vec3};
+use gltf::json;
+use gltf::json::validation::{Checked, USize64};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Version of the `extras.canter` layout; bumped when it changes incompatibly.
+pub const FORMAT: u32 = 1;
+
+/// Errors reading or writing a model file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum GlbError {
+    /// Not a GLB file, or not valid glTF JSON inside.
+    #[error("not a valid GLB file: {0}")]
+    Gltf(#[from] gltf::Error),
+    /// A GLB without canter's model in its root `extras` (e.g. exported by another tool).
+    #[error(
+        "the file holds no canter model (root extras.canter is missing); build one with `canter canonical build`"
+    )]
+    NotCanter,
+    /// The model structure could not be decoded.
+    #[error("the canter model in the file is malformed: {0}")]
+    Meta(#[from] serde_json::Error),
+    /// A format version this build does not know.
+    #[error("canter model format {found} is not supported (this build reads {FORMAT})")]
+    Version {
+        /// The version found.
+        found: u32,
+    },
+    /// A referenced accessor or buffer range is missing or the wrong shape.
+    #[error("malformed model data: {0}")]
+    Data(String),
+}
+
+#[derive(Serialize, Deserialize)]
+struct BoneRef {
+    name: String,
+    segment: usize,
+    mesh: usize,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Meta {
+    format: u32,
+    name: String,
+    segments: Vec<Segment>,
+    bones: Vec<BoneRef>,
+    muscles: Vec<Muscle>,
+    tissues: Vec<Tissue>,
+    features: Vec<Feature>,
+    markers: Vec<Marker>,
+    zones: Vec<Zone>,
+    skin_mesh: usize,
+}
+
+#[derive(Serialize)]
+struct Extras<'a> {
+    canter: &'a Meta,
+}
+
+#[derive(Deserialize)]
+struct ExtrasIn {
+    canter: Option<Meta>,
+}
+
+struct Writer {
+    root: json::Root,
+    bin: Vec<u8>,
+}
+
+fn v32(v: DVec3) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+impl Writer {
+    fn view(
+        &mut self,
+        bytes: &[u8],
+        target: Option<json::buffer::Target>,
+    ) -> json::Index<json::buffer::View> {
+        while self.bin.len() % 4 != 0 {
+            self.bin.push(0);
+        }
+        let offset = self.bin.len();
+        self.bin.extend_from_slice(bytes);
+        self.root.push(json::buffer::View {
+            buffer: json::Index::new(0),
+            byte_length: USize64(bytes.len() as u64),
+            byte_offset: Some(USize64(offset as u64)),
+            byte_stride: None,
+            target: target.map(Checked::Valid),
+            name: None,
+            extensions: None,
+            extras: Default::default(),
+        })
+    }
+
+    fn accessor(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: json::accessor::ComponentType,
+        type_: json::accessor::Type,
+        target: json::buffer::Target,
+        bounds: Option<([f32; 3], [f32; 3])>,
+    ) -> json::Index<json::Accessor> {
+        let view = self.view(bytes, Some(target));
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
+            type_: Checked::Valid(type_),
+            min: bounds.map(|b| serde_json::json!(b.0)),
+            max: bounds.map(|b| serde_json::json!(b.1)),
+            normalized: false,
+            sparse: None,
+            name: None,
+            extensions: None,
+            extras: Default::default(),
+        })
+    }
+
+    fn vec3s(&mut self, v: &[[f32; 3]], with_bounds: bool) -> json::Index<json::Accessor> {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        let mut bytes = Vec::with_capacity(v.len() * 12);
+        for p in v {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+                bytes.extend_from_slice(&p[k].to_le_bytes());
+            }
+        }
+        use json::accessor::{ComponentType, Type};
+        self.accessor(
+            &bytes,
+            v.len(),
+            ComponentType::F32,
+            Type::Vec3,
+            json::buffer::Target::ArrayBuffer,
+            with_bounds.then_some((lo, hi)),
+        )
+    }
+
+    fn floats(&mut self, v: &[f32]) -> json::Index<json::Accessor> {
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        use json::accessor::{ComponentType, Type};
+        self.accessor(
+            &bytes,
+            v.len(),
+            ComponentType::F32,
+            Type::Scalar,
+            json::buffer::Target::ArrayBuffer,
+            None,
+        )
+    }
+
+    fn indices(&mut self, tris: &[[u32; 3]]) -> json::Index<json::Accessor> {
+        let bytes: Vec<u8> = tris
+            .iter()
+            .flatten()
+            .flat_map(|i| i.to_le_bytes())
+            .collect();
+        use json::accessor::{ComponentType, Type};
+        self.accessor(
+            &bytes,
+            tris.len() * 3,
+            ComponentType::U32,
+            Type::Scalar,
+            json::buffer::Target::ElementArrayBuffer,
+            None,
+        )
+    }
+
+    fn material(
+        &mut self,
+        name: &str,
+        rgba: [f32; 4],
+        roughness: f32,
+    ) -> json::Index<json::Material> {
+        self.root.push(json::Material {
+            name: Some(name.to_string()),
+            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                base_color_factor: json::material::PbrBaseColorFactor(rgba),
+                metallic_factor: json::material::StrengthFactor(0.0),
+                roughness_factor: json::material::StrengthFactor(roughness),
+                ..Default::default()
+            },
+            ..Default::default()
+        })
+    }
+
+    fn mesh(
+        &mut self,
+        name: &str,
+        mesh: &TriMesh,
+        material: json::Index<json::Material>,
+        extra: Vec<(&str, json::Index<json::Accessor>)>,
+    ) -> json::Index<json::Mesh> {
+        let pos: Vec<[f32; 3]> = mesh.positions.iter().map(|p| v32(*p)).collect();
+        let nrm: Vec<[f32; 3]> = mesh.vertex_normals().iter().map(|n| v32(*n)).collect();
+        let mut attributes = BTreeMap::new();
+        attributes.insert(
+            Checked::Valid(json::mesh::Semantic::Positions),
+            self.vec3s(&pos, true),
+        );
+        attributes.insert(
+            Checked::Valid(json::mesh::Semantic::Normals),
+            self.vec3s(&nrm, false),
+        );
+        for (k, a) in extra {
+            attributes.insert(
+                Checked::Valid(json::mesh::Semantic::Extras(
+                    k.trim_start_matches('_').to_string(),
+                )),
+                a,
+            );
+        }
+        let indices = Some(self.indices(&mesh.triangles));
+        self.root.push(json::Mesh {
+            name: Some(name.to_string()),
+            primitives: vec![json::mesh::Primitive {
+                attributes,
+                indices,
+                material: Some(material),
+                mode: Checked::Valid(json::mesh::Mode::Triangles),
+                targets: None,
+                extensions: None,
+                extras: Default::default(),
+            }],
+            weights: None,
+            extensions: None,
+            extras: Default::default(),
+        })
+    }
+}
+
+fn node(name: String) -> json::Node {
+    json::Node {
+        name: Some(name),
+        ..Default::default()
+    }
+}
+
+fn trs(node: &mut json::Node, t: DVec3, r: glam::DQuat, s: Option<DVec3>) {
+    node.translation = Some(v32(t));
+    let q = r.normalize();
+    node.rotation = Some(json::scene::UnitQuaternion([
+        q.x as f32, q.y as f32, q.z as f32, q.w as f32,
+    ]));
+    node.scale = s.map(v32);
+}
+
+/// Encodes `model` as GLB bytes. Deterministic: the same model gives the same bytes.
+pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
+    let mut w = Writer {
+        root: json::Root::default(),
+        bin: Vec::new(),
+    };
+    w.root.asset.generator = Some(format!("canter {}", env!("CARGO_PKG_VERSION")));
+    let skin_m = w.material("skin", [0.45, 0.27, 0.15, 1.0], 0.7);
+    let bone_m = w.material("bone", [0.9, 0.87, 0.78, 1.0], 0.6);
+    let muscle_m = w.material("muscle", [0.7, 0.2, 0.18, 1.0], 0.5);
+    let tissue_m = w.material("tissue", [0.88, 0.74, 0.47, 1.0], 0.8);
+
+    // Skin.
+    let zone: Vec<f32> = model.skin.zone.iter().map(|z| *z as f32).collect();
+    let feature: Vec<f32> = model
+        .feature_flags()
+        .iter()
+        .map(|f| if *f { 1.0 } else { 0.0 })
+        .collect();
+    let za = w.floats(&zone);
+    let fa = w.floats(&feature);
+    let skin_mesh = w.mesh(
+        "skin",
+        &model.skin.mesh,
+        skin_m,
+        vec![("_ZONE", za), ("_FEATURE", fa)],
+    );
+    let mut skin_node = node("skin".into());
+    skin_node.mesh = Some(skin_mesh);
+
+    // Bones, then segments (nodes pushed in segment order so indices are predictable).
+    let mut bone_refs = Vec::new();
+    let mut bone_mesh_of = vec![None; model.segments.len()];
+    for b in &model.bones {
+        let m = w.mesh(&format!("bone:{}", b.name), &b.mesh, bone_m, vec![]);
+        bone_mesh_of[b.segment] = Some(m);
+        bone_refs.push(BoneRef {
+            name: b.name.clone(),
+            segment: b.segment,
+            mesh: m.value(),
+        });
+    }
+    let sphere = crate::geometry::shapes::ellipsoid(DVec3::ZERO, DVec3::ONE, 24, 12);
+    let unit = w.mesh("tissue:unit_sphere", &sphere, tissue_m, vec![]);
+
+    let mut nodes: Vec<json::Node> = Vec::new();
+    let mut children: Vec<Vec<u32>> = vec![Vec::new(); model.segments.len()];
+    let first_segment_node = 1u32; // node 0 is the model root
+    for (i, s) in model.segments.iter().enumerate() {
+        let mut n = node(format!("segment:{}", s.name));
+        let (_, r, t) = s.parent_from_segment.to_scale_rotation_translation();
+        trs(&mut n, t, r, None);
+        n.mesh = bone_mesh_of[i];
+        nodes.push(n);
+        if let Some(p) = s.parent {
+            children[p].push(first_segment_node + i as u32);
+        }
+    }
+    let mut extra_nodes: Vec<json::Node> = Vec::new();
+    let base_extra = first_segment_node + model.segments.len() as u32;
+    for t in &model.tissues {
+        let mut n = node(format!("tissue:{}", t.name));
+        trs(&mut n, t.center, t.rotation, Some(t.radii));
+        n.mesh = Some(unit);
+        children[t.segment].push(base_extra + extra_nodes.len() as u32);
+        extra_nodes.push(n);
+    }
+    let mut muscle_nodes = Vec::new();
+    for (m, mesh) in model.muscles.iter().zip(model.muscle_meshes_world()) {
+        let mesh_i = w.mesh(&format!("muscle:{}", m.name), &mesh, muscle_m, vec![]);
+        let mut n = node(format!("muscle:{}", m.name));
+        n.mesh = Some(mesh_i);
+        muscle_nodes.push(base_extra + extra_nodes.len() as u32);
+        extra_nodes.push(n);
+    }
+    let mut marker_nodes = Vec::new();
+    for m in &model.markers {
+        let mut n = node(format!("marker:{}", m.id));
+        n.translation = Some(v32(m.position));
+        marker_nodes.push(base_extra + extra_nodes.len() as u32);
+        extra_nodes.push(n);
+    }
+    let skin_idx = base_extra + extra_nodes.len() as u32;
+    extra_nodes.push(skin_node);
+    let mut muscles_group = node("muscles".into());
+    muscles_group.children = Some(muscle_nodes.into_iter().map(json::Index::new).collect());
+    let muscles_idx = base_extra + extra_nodes.len() as u32;
+    extra_nodes.push(muscles_group);
+    let mut markers_group = node("markers".into());
+    markers_group.children = Some(marker_nodes.into_iter().map(json::Index::new).collect());
+    let markers_idx = base_extra + extra_nodes.len() as u32;
+    extra_nodes.push(markers_group);
+
+    for (n, c) in nodes.iter_mut().zip(&children) {
+        if !c.is_empty() {
+            n.children = Some(c.iter().map(|i| json::Index::new(*i)).collect());
+        }
+    }
+    let roots: Vec<u32> = model
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.parent.is_none())
+        .map(|(i, _)| first_segment_node + i as u32)
+        .collect();
+    let mut top = node(format!("canter:{}", model.name));
+    let mut top_children = vec![skin_idx];
+    top_children.extend(roots);
+    top_children.extend([muscles_idx, markers_idx]);
+    top.children = Some(top_children.into_iter().map(json::Index::new).collect());
+    w.root.nodes.push(top);
+    w.root.nodes.extend(nodes);
+    w.root.nodes.extend(extra_nodes);
+    let scene = w.root.push(json::Scene {
+        name: Some(model.name.clone()),
+        nodes: vec![json::Index::new(0)],
+        extensions: None,
+        extras: Default::default(),
+    });
+    w.root.scene = Some(scene);
+
+    let meta = Meta {
+        format: FORMAT,
+        name: model.name.clone(),
+        segments: model.segments.clone(),
+        bones: bone_refs,
+        muscles: model.muscles.clone(),
+        tissues: model.tissues.clone(),
+        features: model.features.clone(),
+        markers: model.markers.clone(),
+        zones: model.zones.clone(),
+        skin_mesh: skin_mesh.value(),
+    };
+    let extras = serde_json::value::to_raw_value(&Extras { canter: &meta })?;
+    w.root.extras = Some(extras);
+
+    while w.bin.len() % 4 != 0 {
+        w.bin.push(0);
+    }
+    w.root.push(json::Buffer {
+        byte_length: USize64(w.bin.len() as u64),
+        uri: None,
+        name: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    let json_text = json::serialize::to_string(&w.root).map_err(GlbError::Meta)?;
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0,
+        },
+        json: std::borrow::Cow::Owned(json_text.into_bytes()),
+        bin: Some(std::borrow::Cow::Owned(w.bin)),
+    };
+    glb.to_vec().map_err(GlbError::Gltf)
+}
+
+fn read_accessor(
+    doc: &gltf::Document,
+    blob: &[u8],
+    index: usize,
+    width: usize,
+) -> Result<Vec<u8>, GlbError> {
+    let a = doc
+        .accessors()
+        .nth(index)
+        .ok_or_else(|| GlbError::Data(format!("accessor {index} missing")))?;
+    let view = a
+        .view()
+        .ok_or_else(|| GlbError::Data(format!("accessor {index} has no buffer view")))?;
+    let start = view.offset() + a.offset();
+    let len = a.count() * width;
+    blob.get(start..start + len)
+        .map(|b| b.to_vec())
+        .ok_or_else(|| GlbError::Data(format!("accessor {index} runs past the end of the buffer")))
+}
+
+fn read_mesh(
+    doc: &gltf::Document,
+    blob: &[u8],
+    index: usize,
+) -> Result<(TriMesh, BTreeMap<String, Vec<f32>>), GlbError> {
+    let mesh = doc
+        .meshes()
+        .nth(index)
+        .ok_or_else(|| GlbError::Data(format!("mesh {index} missing")))?;
+    let prim = mesh
+        .primitives()
+        .next()
+        .ok_or_else(|| GlbError::Data(format!("mesh {index} has no primitive")))?;
+    let reader = prim.reader(|_| Some(blob));
+    let positions: Vec<DVec3> = reader
+        .read_positions()
+        .ok_or_else(|| GlbError::Data(format!("mesh {index} has no positions")))?
+        .map(|p| Vec3::from_array(p).as_dvec3())
+        .collect();
+    let flat: Vec<u32> = reader
+        .read_indices()
+        .ok_or_else(|| GlbError::Data(format!("mesh {index} has no indices")))?
+        .into_u32()
+        .collect();
+    if flat.len() % 3 != 0 || flat.iter().any(|&i| i as usize >= positions.len()) {
+        return Err(GlbError::Data(format!("mesh {index} has bad indices")));
+    }
+    let triangles = flat.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let mut extra = BTreeMap::new();
+    for (sem, acc) in prim.attributes() {
+        if let gltf::Semantic::Extras(name) = sem {
+            let bytes = read_accessor(doc, blob, acc.index(), 4)?;
+            let v: Vec<f32> = bytes
+                .chunks(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            extra.insert(format!("_{name}"), v);
+        }
+    }
+    Ok((TriMesh::new(positions, triangles), extra))
+}
+
+/// Decodes a model written by [`write`].
+pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
+    let gltf = gltf::Gltf::from_slice(bytes)?;
+    let blob = gltf.blob.as_deref().unwrap_or(&[]);
+    let doc = &gltf.document;
+    let raw = doc.as_json().extras.as_ref().ok_or(GlbError::NotCanter)?;
+    let meta = serde_json::from_str::<ExtrasIn>(raw.get())?
+        .canter
+        .ok_or(GlbError::NotCanter)?;
+    if meta.format != FORMAT {
+        return Err(GlbError::Version { found: meta.format });
+    }
+    let (mesh, extra) = read_mesh(doc, blob, meta.skin_mesh)?;
+    let n = mesh.positions.len();
+    let zone: Vec<u16> = extra
+        .get("_ZONE")
+        .ok_or_else(|| GlbError::Data("skin has no _ZONE attribute".into()))?
+        .iter()
+        .map(|z| *z as u16)
+        .collect();
+    if zone.len() != n {
+        return Err(GlbError::Data(
+            "skin _ZONE count differs from the vertex count".into(),
+        ));
+    }
+    let mut bones = Vec::with_capacity(meta.bones.len());
+    for b in &meta.bones {
+        let (m, _) = read_mesh(doc, blob, b.mesh)?;
+        bones.push(Bone {
+            name: b.name.clone(),
+            segment: b.segment,
+            mesh: m,
+        });
+    }
+    let model = Canonical {
+        name: meta.name,
+        segments: meta.segments,
+        bones,
+        muscles: meta.muscles,
+        tissues: meta.tissues,
+        skin: SkinMesh { mesh, zone },
+        features: meta.features,
+        markers: meta.markers,
+        zones: meta.zones,
+    };
+    check(&model)?;
+    Ok(model)
+}
+
+/// Index checks so that a damaged file fails here rather than panicking later.
+fn check(m: &Canonical) -> Result<(), GlbError> {
+    let ns = m.segments.len();
+    let nv = m.skin.mesh.positions.len() as u32;
+    let bad = |what: &str| {
+        Err(GlbError::Data(format!(
+            "{what} refers past the end of its table"
+        )))
+    };
+    if m.segments
+        .iter()
+        .any(|s| s.parent.is_some_and(|p| p >= ns) || s.zone >= m.zones.len())
+    {
+        return bad("a segment");
+    }
+    if m.bones.iter().any(|b| b.segment >= ns) || m.tissues.iter().any(|t| t.segment >= ns) {
+        return bad("a bone or tissue");
+    }
+    if m.muscles
+        .iter()
+        .any(|mu| mu.attachments.is_empty() || mu.attachments.iter().any(|a| a.segment >= ns))
+    {
+        return bad("a muscle");
+    }
+    let anchor_ok = |a: &crate::model::Anchor| match a {
+        crate::model::Anchor::Bone { segment, .. } => *segment < ns,
+        crate::model::Anchor::Muscle { muscle, .. } => *muscle < m.muscles.len(),
+    };
+    if m.features
+        .iter()
+        .any(|f| f.vertex >= nv || !anchor_ok(&f.anchor))
+        || m.markers
+            .iter()
+            .any(|k| k.vertex >= nv || !anchor_ok(&k.anchor))
+    {
+        return bad("a feature or marker");
+    }
+    if m.skin.zone.iter().any(|z| *z as usize >= m.zones.len()) {
+        return bad("a skin zone");
+    }
+    Ok(())
+}

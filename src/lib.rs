@@ -1,0 +1,20 @@
+//! canter: anatomically layered, animatable 3D horses from a handful of measurements.
+//!
+//! It follows Simmons, Wilhelms and Van Gelder, "Model-based Reconstruction for Creature
+//! Animation" (SIGGRAPH 2002): a canonical creature built in layers (segments, bones,
+//! muscles, tissue, skin) from a human-editable spec ([`spec`], [`canonical`]), stored as
+//! glTF ([`glb`]), and looked at with a software renderer ([`render`]).
+//!
+//! Units are metres and the world frame is glTF's: +Y up, +Z toward the head, +X to the
+//! horse's left, ground at y = 0 in the standing pose.
+
+#![warn(missing_docs)]
+
+pub mod canonical;
+pub mod geometry;
+pub mod glb;
+pub mod model;
+pub mod protocol;
+pub mod render;
+pub mod scene;
+pub mod spec;

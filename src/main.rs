@@ -1,0 +1,31 @@
+//! The `canter` binary: parses the command line and runs it. Exit codes: 0 success,
+//! 1 error (the cause chain is printed), 2 usage error.
+
+#![deny(clippy::unwrap_used, clippy::panic)]
+
+mod cli;
+
+use clap::Parser;
+use std::io::Write;
+
+fn main() {
+    let cli = cli::Cli::parse();
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    let result = cli::run(cli, &mut out).and_then(|()| out.flush().map_err(Into::into));
+    if let Err(e) = result {
+        // A closed pipe (`canter ... | head`) is not an error.
+        if e.chain().any(|c| {
+            c.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        }) {
+            std::process::exit(0);
+        }
+        let mut err = std::io::stderr().lock();
+        let _ = writeln!(err, "error: {e}");
+        for cause in e.chain().skip(1) {
+            let _ = writeln!(err, "  caused by: {cause}");
+        }
+        std::process::exit(1);
+    }
+}
