@@ -93,7 +93,7 @@ impl Writer {
         bytes: &[u8],
         target: Option<json::buffer::Target>,
     ) -> json::Index<json::buffer::View> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -403,7 +403,7 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
     let extras = serde_json::value::to_raw_value(&Extras { canter: &meta })?;
     w.root.extras = Some(extras);
 
-    while w.bin.len() % 4 != 0 {
+    while !w.bin.len().is_multiple_of(4) {
         w.bin.push(0);
     }
     w.root.push(json::Buffer {
@@ -470,7 +470,7 @@ fn read_mesh(
         .ok_or_else(|| GlbError::Data(format!("mesh {index} has no indices")))?
         .into_u32()
         .collect();
-    if flat.len() % 3 != 0 || flat.iter().any(|&i| i as usize >= positions.len()) {
+    if !flat.len().is_multiple_of(3) || flat.iter().any(|&i| i as usize >= positions.len()) {
         return Err(GlbError::Data(format!("mesh {index} has bad indices")));
     }
     let triangles = flat.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();

@@ -5,7 +5,7 @@
 //! taken rather than a new vertex inserted: same anchors, no slivers in the mesh.
 
 use crate::geometry::{Bvh, TriMesh};
-use crate::model::{Anchor, Bone, Feature, MuscleShape};
+use crate::model::{Anchor, Bone, Feature, MuscleShape, Tissue};
 use crate::spec::{FeatureParams, Resolved};
 use glam::{DAffine3, DVec3};
 use std::collections::HashMap;
@@ -59,17 +59,31 @@ impl ComponentSurfaces {
     }
 }
 
+/// The posed components the skin is attached to.
+#[derive(Clone, Copy)]
+pub struct Components<'a> {
+    /// The resolved spec (for which bones the skin wraps).
+    pub resolved: &'a Resolved,
+    /// Bones in their segments' frames.
+    pub bones: &'a [Bone],
+    /// World transform of each segment.
+    pub world: &'a [DAffine3],
+    /// Muscle shapes in the same pose.
+    pub muscles: &'a [MuscleShape],
+    /// Tissue ellipsoids.
+    pub tissues: &'a [Tissue],
+}
+
 /// Finds the feature vertices. Deterministic: candidates are taken in component order and
 /// thinned to `spacing` greedily.
-pub fn find(
-    r: &Resolved,
-    bones: &[Bone],
-    world: &[DAffine3],
-    muscles: &[MuscleShape],
-    skin: &TriMesh,
-    skin_bvh: &Bvh,
-    p: &FeatureParams,
-) -> Vec<Feature> {
+pub fn find(c: &Components, skin: &TriMesh, skin_bvh: &Bvh, p: &FeatureParams) -> Vec<Feature> {
+    let Components {
+        resolved: r,
+        bones,
+        world,
+        muscles,
+        tissues,
+    } = *c;
     let skin_normals = skin.face_normals();
     let mut candidates: Vec<(u32, Anchor)> = Vec::new();
     let mut shoot = |origin: DVec3, normal: DVec3, depth: f64, anchor: &dyn Fn(DVec3) -> Anchor| {
@@ -107,6 +121,23 @@ pub fn find(
             shoot(*q, *n, p.muscle_depth, &|x| Anchor::on_muscle(i, s, x));
         }
     }
+    for t in tissues {
+        let w = world[t.segment];
+        let axes = w.matrix3 * glam::DMat3::from_quat(t.rotation);
+        let m = crate::geometry::shapes::ellipsoid_oriented(
+            w.transform_point3(t.center),
+            axes,
+            t.radii,
+            24,
+            12,
+        );
+        let normals = m.vertex_normals();
+        for (q, n) in m.positions.iter().zip(&normals) {
+            shoot(*q, *n, p.tissue_depth, &|x| {
+                Anchor::on_bone(t.segment, &w, x)
+            });
+        }
+    }
     // Thin to the spacing with a hash grid.
     let cell = p.spacing.max(1e-4);
     let key = |x: DVec3| {
@@ -125,13 +156,12 @@ pub fn find(
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    if let Some(list) = grid.get(&(kx + dx, ky + dy, kz + dz)) {
-                        if list
-                            .iter()
+                    let near = grid.get(&(kx + dx, ky + dy, kz + dz)).is_some_and(|list| {
+                        list.iter()
                             .any(|&o| skin.positions[o as usize].distance(x) < p.spacing)
-                        {
-                            continue 'next;
-                        }
+                    });
+                    if near {
+                        continue 'next;
                     }
                 }
             }

@@ -124,15 +124,14 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
 
     progress(Stage::Features, 0.0);
     let skin_bvh = crate::geometry::Bvh::new(&mesh);
-    let features = features::find(
-        &r,
-        &bones,
-        &world,
-        &shapes,
-        &mesh,
-        &skin_bvh,
-        &spec.creature.features,
-    );
+    let comps = features::Components {
+        resolved: &r,
+        bones: &bones,
+        world: &world,
+        muscles: &shapes,
+        tissues: &tissues,
+    };
+    let features = features::find(&comps, &mesh, &skin_bvh, &spec.creature.features);
     let markers = markers(&r, &bones, &world, &shapes, &mesh, &skin_bvh);
     progress(Stage::Features, 1.0);
 

@@ -44,6 +44,21 @@ pub enum CanonicalCommand {
     Build(BuildArgs),
     /// Print the model's counts and checks.
     Info(InfoArgs),
+    /// Write the model's 89 marker positions (rest pose) as a markers CSV.
+    Markers(MarkersArgs),
+}
+
+/// `canter canonical markers`.
+#[derive(Args, Debug)]
+pub struct MarkersArgs {
+    /// The model (default: canonical/horse.glb).
+    pub model: Option<PathBuf>,
+    /// The CSV to write (`id,x,y,z,unit`); standard output when absent.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Unit of the coordinates written: mm, cm, m or in.
+    #[arg(long, default_value = "m")]
+    pub unit: String,
 }
 
 /// `canter canonical build`.

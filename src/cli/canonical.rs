@@ -1,6 +1,6 @@
 //! `canter canonical build` and `canter canonical info`.
 
-use super::args::{BuildArgs, CanonicalCommand, InfoArgs};
+use super::args::{BuildArgs, CanonicalCommand, InfoArgs, MarkersArgs};
 use super::paths;
 use anyhow::Context;
 use canter::canonical::Stage;
@@ -12,7 +12,33 @@ pub fn run(cmd: CanonicalCommand, out: &mut dyn Write) -> anyhow::Result<()> {
     match cmd {
         CanonicalCommand::Build(a) => build(&a, out),
         CanonicalCommand::Info(a) => info(&a, out),
+        CanonicalCommand::Markers(a) => markers(&a, out),
     }
+}
+
+fn markers(a: &MarkersArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let scale = match a.unit.as_str() {
+        "m" => 1.0,
+        "cm" => 100.0,
+        "mm" => 1000.0,
+        "in" => 1.0 / 0.0254,
+        other => anyhow::bail!("--unit: `{other}` is not a unit; expected mm, cm, m or in"),
+    };
+    let path = a.model.clone().unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let model = paths::load_model(&path)?;
+    let mut csv = String::from("id,x,y,z,unit\n");
+    for m in &model.markers {
+        let p = m.position * scale;
+        csv.push_str(&format!("{},{:.6},{:.6},{:.6},{}\n", m.id, p.x, p.y, p.z, a.unit));
+    }
+    match &a.out {
+        Some(file) => {
+            paths::write_atomic(file, csv.as_bytes())?;
+            writeln!(out, "wrote {} markers to {}", model.markers.len(), file.display())?;
+        }
+        None => out.write_all(csv.as_bytes())?,
+    }
+    Ok(())
 }
 
 fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {

@@ -94,16 +94,15 @@ impl Bvh {
             }
             if node.count > 0 {
                 for &ti in &self.order[node.start as usize..(node.start + node.count) as usize] {
-                    if let Some((t, u, v)) = ray_triangle(origin, dir, &self.tris[ti as usize]) {
-                        if t >= min_t && t < limit {
-                            limit = t;
-                            best = Some(RayHit {
-                                t,
-                                triangle: ti,
-                                u,
-                                v,
-                            });
-                        }
+                    let hit = ray_triangle(origin, dir, &self.tris[ti as usize]);
+                    if let Some((t, u, v)) = hit.filter(|h| h.0 >= min_t && h.0 < limit) {
+                        limit = t;
+                        best = Some(RayHit {
+                            t,
+                            triangle: ti,
+                            u,
+                            v,
+                        });
                     }
                 }
             } else {

@@ -102,6 +102,10 @@ pub struct FeatureParams {
     pub bone_depth: f64,
     /// A muscle counts when the skin is at most this far along its normal, metres.
     pub muscle_depth: f64,
+    /// A tissue ellipsoid counts when the skin is at most this far, metres (the paper
+    /// anchors to bones and muscles only; tissue anchors cover the barrel and the tail,
+    /// where no bone or muscle is near the skin).
+    pub tissue_depth: f64,
     /// Rays hitting the skin at a larger angle than acos(min_cos) are grazing: dropped.
     pub min_cos: f64,
     /// Minimum distance between two feature vertices, metres.
@@ -515,12 +519,12 @@ fn assigns(line: &str, field: &str, value: &str) -> bool {
         let before_ok = i == 0
             || !rest.as_bytes()[i - 1].is_ascii_alphanumeric() && rest.as_bytes()[i - 1] != b'_';
         let after = rest[i + field.len()..].trim_start();
-        if before_ok {
-            if let Some(v) = after.strip_prefix('=') {
-                if v.trim_start().starts_with(&quoted) {
-                    return true;
-                }
-            }
+        if before_ok
+            && after
+                .strip_prefix('=')
+                .is_some_and(|v| v.trim_start().starts_with(&quoted))
+        {
+            return true;
         }
         rest = &rest[i + field.len()..];
     }

@@ -164,27 +164,42 @@ impl BoneGeom {
     }
 }
 
-fn closest_name<'a>(name: &str, names: impl Iterator<Item = &'a String>) -> String {
-    // Edit distance is overkill here: prefer a shared prefix, then a substring.
-    let mut best: Option<(usize, &String)> = None;
+fn closest_name<'a>(
+    name: &str,
+    names: impl Iterator<Item = &'a String>,
+    bare_names: bool,
+) -> String {
+    // Compare without side prefixes (the spec writes paired names bare), and prefer the
+    // longest shared prefix; a substring match counts extra.
+    let bare = |n: &'a str| {
+        n.strip_prefix("l_")
+            .or_else(|| n.strip_prefix("r_"))
+            .unwrap_or(n)
+    };
+    let want = name
+        .strip_prefix("l_")
+        .or_else(|| name.strip_prefix("r_"))
+        .unwrap_or(name);
+    let mut best: Option<(usize, &str)> = None;
     for n in names {
-        let common = n
+        let b = bare(n.as_str());
+        let common = b
             .chars()
-            .zip(name.chars())
+            .zip(want.chars())
             .take_while(|(a, b)| a == b)
             .count();
         let score = common
-            + if n.contains(name) || name.contains(n.as_str()) {
+            + if b.contains(want) || want.contains(b) {
                 3
             } else {
                 0
             };
         if best.is_none_or(|(s, _)| score > s) {
-            best = Some((score, n));
+            best = Some((score, if bare_names { b } else { n.as_str() }));
         }
     }
     match best {
-        Some((s, n)) if s >= 2 => format!(" (did you mean `{n}`?)"),
+        Some((s, n)) if s >= 3 => format!(" (did you mean `{n}`?)"),
         _ => String::new(),
     }
 }
@@ -265,7 +280,7 @@ fn long_bone(l: &LongSpec, joint: DVec3, tip: DVec3, axis: DVec3) -> TubeGeom {
             // Round the ends off.
             if f == 0.0 || f == 1.0 {
                 r *= 0.55;
-            } else if f < 0.05 || f > 0.95 {
+            } else if !(0.05..=0.95).contains(&f) {
                 r *= 0.88;
             }
             Section {
@@ -828,7 +843,7 @@ impl Spec {
                 return Err(SpecError::UnknownMarker {
                     at: self.locate(MK, "id", &m.id),
                     id: m.id.clone(),
-                    hint: closest_name(&m.id, ids.iter()),
+                    hint: closest_name(&m.id, ids.iter(), false),
                 });
             }
             if given.insert(m.id.clone(), v3(m.at)).is_some() {
@@ -892,11 +907,192 @@ impl Spec {
             at: self.locate(file, field, raw),
             kind,
             name: name.to_string(),
-            hint: closest_name(name, names),
+            hint: closest_name(name, names, true),
         }
     }
 }
 
 fn in_range(i: i64, a: i64, b: i64) -> bool {
     (a.min(b)..=a.max(b)).contains(&i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn horse_sources() -> Vec<(String, String)> {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("canonical/horse");
+        FILES
+            .iter()
+            .map(|f| {
+                (
+                    f.to_string(),
+                    std::fs::read_to_string(dir.join(f)).expect("spec file"),
+                )
+            })
+            .collect()
+    }
+
+    /// The horse spec with `from` replaced by `to` (once) in `file`.
+    fn edited(file: &str, from: &str, to: &str) -> Result<Resolved, SpecError> {
+        let mut src = horse_sources();
+        let entry = src.iter_mut().find(|(n, _)| n == file).expect("file");
+        assert!(
+            entry.1.contains(from),
+            "test edit `{from}` not found in {file}"
+        );
+        entry.1 = entry.1.replacen(from, to, 1);
+        Spec::parse(Path::new("canonical/horse"), src)?.resolve()
+    }
+
+    fn line_of(file: &str, needle: &str) -> usize {
+        let src = horse_sources();
+        let text = &src.iter().find(|(n, _)| n == file).expect("file").1;
+        text.lines()
+            .position(|l| l.contains(needle))
+            .expect("needle")
+            + 1
+    }
+
+    #[test]
+    fn the_horse_spec_resolves() {
+        let r = Spec::parse(Path::new("x"), horse_sources())
+            .and_then(|s| s.resolve())
+            .expect("ok");
+        assert!(r.segments.len() >= 98);
+        assert_eq!(r.markers.len(), 89);
+        assert_eq!(r.markers[0].id, "muzzle");
+        assert_eq!(r.segments.iter().filter(|s| s.parent.is_none()).count(), 1);
+        assert_eq!(
+            r.segments[0].name, "l6",
+            "the root is the last lumbar vertebra"
+        );
+        // Parents come before children.
+        assert!(
+            r.segments
+                .iter()
+                .enumerate()
+                .all(|(i, s)| s.parent.is_none_or(|p| p < i))
+        );
+        // Paired parts are mirror images.
+        let l = r
+            .segments
+            .iter()
+            .find(|s| s.name == "l_femur")
+            .expect("l_femur");
+        let rr = r
+            .segments
+            .iter()
+            .find(|s| s.name == "r_femur")
+            .expect("r_femur");
+        assert_eq!(l.joint * MIRROR, rr.joint);
+        assert!(r.muscles.iter().any(|m| m.name == "r_gluteus_medius"));
+    }
+
+    #[test]
+    fn a_missing_parent_names_file_line_and_field() {
+        let e = edited(
+            "skeleton.toml",
+            "parent = \"humerus\"",
+            "parent = \"humerous\"",
+        )
+        .expect_err("bad");
+        let msg = e.to_string();
+        let line = line_of("skeleton.toml", "parent = \"humerus\"");
+        assert!(
+            msg.contains(&format!("skeleton.toml:{line}: field `parent`")),
+            "{msg}"
+        );
+        assert!(msg.contains("humerous"), "{msg}");
+        assert!(msg.contains("did you mean `humerus`"), "{msg}");
+    }
+
+    #[test]
+    fn a_duplicate_name_is_refused_with_both_lines() {
+        let e = edited("skeleton.toml", "name = \"patella\"", "name = \"tibia\"").expect_err("dup");
+        match e {
+            SpecError::Duplicate {
+                at,
+                name,
+                first_line,
+            } => {
+                assert_eq!(name, "tibia");
+                assert_eq!(at.field, "name");
+                assert!(
+                    first_line > 0 && at.line > first_line,
+                    "{first_line} {}",
+                    at.line
+                );
+            }
+            other => panic!("wrong error: {other}"),
+        }
+    }
+
+    #[test]
+    fn a_muscle_on_a_missing_bone_is_refused() {
+        let e = edited(
+            "muscles.toml",
+            "segment = \"tarsus\", at = [0.13, 0.6",
+            "segment = \"tarsal\", at = [0.13, 0.6",
+        )
+        .expect_err("bad");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("muscles.toml:") && msg.contains("field `segment`"),
+            "{msg}"
+        );
+        assert!(msg.contains("`tarsal` is not a defined bone"), "{msg}");
+        let e = edited(
+            "muscles.toml",
+            "segment = \"skull\", at = [0.055",
+            "segment = \"ear\", at = [0.055",
+        )
+        .expect_err("boneless");
+        assert!(e.to_string().contains("which has no bone"), "{e}");
+    }
+
+    #[test]
+    fn a_marker_not_in_the_protocol_is_refused() {
+        let e = edited("markers.toml", "id = \"l_stifle\"", "id = \"l_stiffle\"").expect_err("bad");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("markers.toml:")
+                && msg.contains("`l_stiffle` is not in the marker protocol"),
+            "{msg}"
+        );
+        assert!(msg.contains("did you mean `l_stifle`"), "{msg}");
+    }
+
+    #[test]
+    fn missing_markers_are_listed() {
+        let e = edited(
+            "markers.toml",
+            "[[marker]]\nid = \"tail_base\"\nat = [0.0, 1.5, -0.63]\n",
+            "",
+        )
+        .expect_err("bad");
+        assert!(e.to_string().contains("tail_base"), "{e}");
+    }
+
+    #[test]
+    fn a_malformed_number_names_its_line() {
+        let e =
+            edited("tissue.toml", "radii = [0.3, 0.34,", "radii = [0.3, 0.3.4,").expect_err("bad");
+        let line = line_of("tissue.toml", "radii = [0.3, 0.34,");
+        assert!(
+            e.to_string().contains(&format!("tissue.toml:{line}")),
+            "{e}"
+        );
+        assert!(e.to_string().contains("radii"), "{e}");
+    }
+
+    #[test]
+    fn an_unknown_zone_is_refused() {
+        let e = edited("skeleton.toml", "zone = \"head\"", "zone = \"haed\"").expect_err("bad");
+        assert!(
+            e.to_string().contains("`haed` is not a defined zone"),
+            "{e}"
+        );
+    }
 }

@@ -1,0 +1,8 @@
+//! End-to-end tests of the `canter` binary and the committed artifacts. One binary for all
+//! integration tests (faster to build); one module per area.
+
+mod util;
+
+mod canonical;
+mod cli;
+mod gltf_validator;

@@ -1,0 +1,43 @@
+//! Helpers shared by the end-to-end tests.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs the `canter` binary with `args` in `dir`.
+pub fn canter(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_canter"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run canter")
+}
+
+/// Stdout as text.
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A fresh temporary directory.
+pub fn tempdir() -> tempfile::TempDir {
+    tempfile::tempdir().expect("tempdir")
+}
+
+/// Copies the horse spec into `dir/spec` and returns that path.
+pub fn copy_spec(dir: &Path) -> PathBuf {
+    let to = dir.join("spec");
+    std::fs::create_dir_all(&to).expect("mkdir");
+    for f in canter::spec::FILES {
+        std::fs::copy(root().join("canonical/horse").join(f), to.join(f)).expect("copy");
+    }
+    to
+}
