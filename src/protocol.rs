@@ -60,24 +60,28 @@ fn fields(line: &str) -> Vec<String> {
     out
 }
 
+/// The data rows of a protocol CSV, each as its fields (missing ones empty).
+fn rows(csv: &str) -> impl Iterator<Item = impl Fn(usize) -> String> + '_ {
+    csv.lines()
+        .skip(1)
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f = fields(l);
+            move |i: usize| f.get(i).cloned().unwrap_or_default()
+        })
+}
+
 /// The marker protocol, in capture order.
 pub fn markers() -> &'static [MarkerInfo] {
     static M: OnceLock<Vec<MarkerInfo>> = OnceLock::new();
     M.get_or_init(|| {
-        MARKERS_CSV
-            .lines()
-            .skip(1)
-            .filter(|l| !l.trim().is_empty())
-            .map(|l| {
-                let f = fields(l);
-                let get = |i: usize| f.get(i).cloned().unwrap_or_default();
-                MarkerInfo {
-                    order: get(0).parse().unwrap_or(0),
-                    id: get(1),
-                    side: get(2),
-                    landmark: get(3),
-                    role: get(4),
-                }
+        rows(MARKERS_CSV)
+            .map(|get| MarkerInfo {
+                order: get(0).parse().unwrap_or(0),
+                id: get(1),
+                side: get(2),
+                landmark: get(3),
+                role: get(4),
             })
             .collect()
     })
@@ -87,21 +91,14 @@ pub fn markers() -> &'static [MarkerInfo] {
 pub fn tape() -> &'static [TapeInfo] {
     static T: OnceLock<Vec<TapeInfo>> = OnceLock::new();
     T.get_or_init(|| {
-        TAPE_CSV
-            .lines()
-            .skip(1)
-            .filter(|l| !l.trim().is_empty())
-            .map(|l| {
-                let f = fields(l);
-                let get = |i: usize| f.get(i).cloned().unwrap_or_default();
-                TapeInfo {
-                    order: get(0).parse().unwrap_or(0),
-                    id: get(1),
-                    kind: get(2),
-                    instrument: get(3),
-                    definition: get(4),
-                    landmarks: get(5).split(';').map(str::to_string).collect(),
-                }
+        rows(TAPE_CSV)
+            .map(|get| TapeInfo {
+                order: get(0).parse().unwrap_or(0),
+                id: get(1),
+                kind: get(2),
+                instrument: get(3),
+                definition: get(4),
+                landmarks: get(5).split(';').map(str::to_string).collect(),
             })
             .collect()
     })

@@ -112,41 +112,31 @@ pub fn scene(model: &Canonical, layers: &[Layer]) -> Scene {
     let has = |l: Layer| layers.contains(&l);
     let inner = has(Layer::Bones) || has(Layer::Muscles) || has(Layer::Tissue);
     let skin = &model.skin.mesh;
+    let uniform = |m: crate::geometry::TriMesh, color, shading, opacity| SceneMesh {
+        positions: m.positions,
+        triangles: m.triangles,
+        colors: MeshColors::Uniform(color),
+        shading,
+        opacity,
+    };
     if has(Layer::Bones) {
         for m in model.bone_meshes_world() {
-            s.meshes.push(SceneMesh {
-                positions: m.positions,
-                triangles: m.triangles,
-                colors: MeshColors::Uniform(BONE),
-                shading: Shading::Smooth,
-                opacity: 1.0,
-            });
+            s.meshes.push(uniform(m, BONE, Shading::Smooth, 1.0));
         }
     }
     if has(Layer::Muscles) {
         for m in model.muscle_meshes_world() {
-            s.meshes.push(SceneMesh {
-                positions: m.positions,
-                triangles: m.triangles,
-                colors: MeshColors::Uniform(MUSCLE),
-                shading: Shading::Flat,
-                opacity: 1.0,
-            });
+            s.meshes.push(uniform(m, MUSCLE, Shading::Flat, 1.0));
         }
     }
     if has(Layer::Tissue) {
+        let opacity = if has(Layer::Bones) || has(Layer::Muscles) {
+            0.45
+        } else {
+            1.0
+        };
         for m in model.tissue_meshes_world() {
-            s.meshes.push(SceneMesh {
-                positions: m.positions,
-                triangles: m.triangles,
-                colors: MeshColors::Uniform(TISSUE),
-                shading: Shading::Smooth,
-                opacity: if has(Layer::Bones) || has(Layer::Muscles) {
-                    0.45
-                } else {
-                    1.0
-                },
-            });
+            s.meshes.push(uniform(m, TISSUE, Shading::Smooth, opacity));
         }
     }
     if has(Layer::Zones) {

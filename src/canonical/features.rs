@@ -123,14 +123,7 @@ pub fn find(c: &Components, skin: &TriMesh, skin_bvh: &Bvh, p: &FeatureParams) -
     }
     for t in tissues {
         let w = world[t.segment];
-        let axes = w.matrix3 * glam::DMat3::from_quat(t.rotation);
-        let m = crate::geometry::shapes::ellipsoid_oriented(
-            w.transform_point3(t.center),
-            axes,
-            t.radii,
-            24,
-            12,
-        );
+        let m = t.mesh(&w, 24, 12);
         let normals = m.vertex_normals();
         for (q, n) in m.positions.iter().zip(&normals) {
             shoot(*q, *n, p.tissue_depth, &|x| {

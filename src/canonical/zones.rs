@@ -28,14 +28,7 @@ pub fn assign(
     }
     for t in tissues {
         let w = world[t.segment];
-        let axes = w.matrix3 * glam::DMat3::from_quat(t.rotation);
-        let m = crate::geometry::shapes::ellipsoid_oriented(
-            w.transform_point3(t.center),
-            axes,
-            t.radii,
-            16,
-            8,
-        );
+        let m = t.mesh(&w, 16, 8);
         owner.extend(std::iter::repeat_n(
             r.segments[t.segment].zone as u16,
             m.triangles.len(),

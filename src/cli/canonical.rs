@@ -24,17 +24,28 @@ fn markers(a: &MarkersArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "in" => 1.0 / 0.0254,
         other => anyhow::bail!("--unit: `{other}` is not a unit; expected mm, cm, m or in"),
     };
-    let path = a.model.clone().unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let path = a
+        .model
+        .clone()
+        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
     let model = paths::load_model(&path)?;
     let mut csv = String::from("id,x,y,z,unit\n");
     for m in &model.markers {
         let p = m.position * scale;
-        csv.push_str(&format!("{},{:.6},{:.6},{:.6},{}\n", m.id, p.x, p.y, p.z, a.unit));
+        csv.push_str(&format!(
+            "{},{:.6},{:.6},{:.6},{}\n",
+            m.id, p.x, p.y, p.z, a.unit
+        ));
     }
     match &a.out {
         Some(file) => {
             paths::write_atomic(file, csv.as_bytes())?;
-            writeln!(out, "wrote {} markers to {}", model.markers.len(), file.display())?;
+            writeln!(
+                out,
+                "wrote {} markers to {}",
+                model.markers.len(),
+                file.display()
+            )?;
         }
         None => out.write_all(csv.as_bytes())?,
     }

@@ -74,6 +74,16 @@ pub struct Tissue {
     pub radii: DVec3,
 }
 
+impl Tissue {
+    /// The ellipsoid as a closed mesh in world coordinates, its segment at
+    /// `world_from_segment`, with `around` vertices per ring and `rings` bands.
+    pub fn mesh(&self, world_from_segment: &DAffine3, around: usize, rings: usize) -> TriMesh {
+        let axes = world_from_segment.matrix3 * glam::DMat3::from_quat(self.rotation);
+        let center = world_from_segment.transform_point3(self.center);
+        crate::geometry::shapes::ellipsoid_oriented(center, axes, self.radii, around, rings)
+    }
+}
+
 /// A skin vertex that follows an underlying component (§2 feature vertices).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Feature {
@@ -271,19 +281,7 @@ impl Canonical {
 
     /// Tissue ellipsoid meshes in world coordinates, rest pose.
     pub fn tissue_meshes_world(&self) -> Vec<TriMesh> {
-        self.tissues
-            .iter()
-            .map(|t| {
-                let w = self.segments[t.segment].world_from_segment;
-                let axes = w.matrix3 * glam::DMat3::from_quat(t.rotation);
-                crate::geometry::shapes::ellipsoid_oriented(
-                    w.transform_point3(t.center),
-                    axes,
-                    t.radii,
-                    24,
-                    12,
-                )
-            })
-            .collect()
+        let w = |t: &Tissue| self.segments[t.segment].world_from_segment;
+        self.tissues.iter().map(|t| t.mesh(&w(t), 24, 12)).collect()
     }
 }
