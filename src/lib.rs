@@ -9,8 +9,14 @@
 //! horse's left, ground at y = 0 in the standing pose.
 
 #![warn(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod canonical;
+pub mod cli;
+pub mod digitizer;
 pub mod geometry;
 pub mod glb;
 pub mod model;

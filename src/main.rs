@@ -3,22 +3,26 @@
 
 #![deny(clippy::unwrap_used, clippy::panic)]
 
-mod cli;
-
 use clap::Parser;
 use std::io::Write;
 
 fn main() {
-    let cli = cli::Cli::parse();
+    let cli = canter::cli::Cli::parse();
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
-    let result = cli::run(cli, &mut out).and_then(|()| out.flush().map_err(Into::into));
+    let result = canter::cli::run(cli, &mut out).and_then(|()| out.flush().map_err(Into::into));
     if let Err(e) = result {
         // A closed pipe (`canter ... | head`) is not an error.
-        if e.chain().any(|c| {
+        let broken_pipe = e.chain().any(|c| {
             c.downcast_ref::<std::io::Error>()
-                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-        }) {
+                .map(std::io::Error::kind)
+                .or_else(|| {
+                    c.downcast_ref::<serde_json::Error>()
+                        .and_then(serde_json::Error::io_error_kind)
+                })
+                == Some(std::io::ErrorKind::BrokenPipe)
+        });
+        if broken_pipe {
             std::process::exit(0);
         }
         let mut err = std::io::stderr().lock();

@@ -5,4 +5,5 @@ mod util;
 
 mod canonical;
 mod cli;
+mod digitizer;
 mod gltf_validator;

@@ -24,6 +24,13 @@ pub enum Command {
     Canonical(CanonicalCommand),
     /// Render a model to a PNG with the built-in software renderer.
     Render(RenderArgs),
+    /// List serial ports.
+    Ports(super::digitizer::PortsArgs),
+    /// Talk to, emulate or record a MicroScribe-style digitizer arm.
+    #[command(subcommand)]
+    Digitizer(super::digitizer::DigitizerCommand),
+    /// Replay a recorded serial session and print the points it captures.
+    Replay(super::digitizer::ReplayArgs),
 }
 
 /// `canter demo`.

@@ -2,9 +2,9 @@
 
 use super::args::{BuildArgs, CanonicalCommand, InfoArgs, MarkersArgs};
 use super::paths;
+use crate::canonical::Stage;
+use crate::model::CanonicalInfo;
 use anyhow::Context;
-use canter::canonical::Stage;
-use canter::model::CanonicalInfo;
 use std::io::Write;
 
 /// Runs a `canonical` subcommand.
@@ -62,7 +62,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
     let started = std::time::Instant::now();
-    let spec = canter::spec::Spec::load(&spec_dir)?;
+    let spec = crate::spec::Spec::load(&spec_dir)?;
     let bar = if a.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -82,7 +82,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         Stage::Features => (0.85, 0.95),
         Stage::Zones => (0.95, 1.0),
     };
-    let model = canter::canonical::build(&spec, &|s, f| {
+    let model = crate::canonical::build(&spec, &|s, f| {
         let (a, b) = span(s);
         bar.set_message(s.label());
         bar.set_position(((a + (b - a) * f) * 1000.0) as u64);
@@ -94,7 +94,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         )
     })?;
     bar.finish_and_clear();
-    let bytes = canter::glb::write(&model)?;
+    let bytes = crate::glb::write(&model)?;
     paths::write_atomic(&target, &bytes)?;
     let info = model.info();
     if a.json {

@@ -1,10 +1,12 @@
 //! `canter demo`: the main job on the bundled example. For now: load the canonical horse,
-//! print its summary, render it.
+//! print its summary, render it, and replay the recorded digitization of a 1:9 scale model
+//! through the serial decoder (the morph from those points comes with the morph stage).
 
 use super::args::DemoArgs;
 use super::paths;
-use canter::render::{RenderOptions, View};
-use canter::scene::Layer;
+use crate::render::{RenderOptions, View};
+use crate::scene::Layer;
+use anyhow::Context;
 use std::io::Write;
 
 /// The renders the demo writes: file stem, view, layers, caption.
@@ -69,15 +71,50 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             caption: Some(caption.to_string()),
             ..Default::default()
         };
-        let png = canter::render::render(&canter::scene::scene(&model, layers), &opts).to_png()?;
+        let png = crate::render::render(&crate::scene::scene(&model, layers), &opts).to_png()?;
         let file = a.out.join(format!("{stem}.png"));
         paths::write_atomic(&file, &png)?;
         writeln!(out, "wrote {}", file.display())?;
     }
+    let log_path = paths::bundled("protocols/sessions/draft-1to9.log");
+    let text = std::fs::read_to_string(&log_path)
+        .with_context(|| format!("cannot read {}", log_path.display()))?;
+    let log = crate::digitizer::session_log::SessionLog::parse(&text)
+        .with_context(|| format!("cannot parse {}", log_path.display()))?;
+    let replay = crate::digitizer::session_log::replay(log, "draft-1to9.log")
+        .with_context(|| format!("cannot replay {}", log_path.display()))?;
+    let points_file = a.out.join("scale-model-points.csv");
+    paths::write_atomic(&points_file, out_dir_csv(&replay).as_bytes())?;
+    writeln!(
+        out,
+        "replayed {}: {} points from a {} {} (serial {}), written to {}",
+        log_path.display(),
+        replay.points.len(),
+        replay.device.product_name,
+        replay.device.model,
+        replay.device.serial,
+        points_file.display()
+    )?;
     writeln!(
         out,
         "demo finished in {:.1} s",
         started.elapsed().as_secs_f64()
     )?;
     Ok(())
+}
+
+/// The replayed points as a markers CSV (arm base frame, millimetres).
+fn out_dir_csv(r: &crate::digitizer::session_log::Replay) -> String {
+    let mut csv = String::from("id,x,y,z,unit\n");
+    for p in &r.points {
+        let id = p
+            .marker
+            .clone()
+            .unwrap_or_else(|| format!("point{}", p.index));
+        csv.push_str(&format!(
+            "{id},{:.3},{:.3},{:.3},mm\n",
+            p.tip_mm[0], p.tip_mm[1], p.tip_mm[2]
+        ));
+    }
+    csv
 }

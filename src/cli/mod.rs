@@ -4,6 +4,7 @@
 pub mod args;
 mod canonical;
 mod demo;
+pub mod digitizer;
 mod paths;
 mod render;
 
@@ -17,5 +18,8 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(&a, out),
         Command::Canonical(c) => canonical::run(c, out),
         Command::Render(a) => render::run(&a, out),
+        Command::Ports(a) => digitizer::run_ports(&a, out),
+        Command::Digitizer(c) => digitizer::run_digitizer(&c, out),
+        Command::Replay(a) => digitizer::run_replay(&a, out),
     }
 }

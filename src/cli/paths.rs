@@ -35,7 +35,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 }
 
 /// Reads a canter model file.
-pub fn load_model(path: &Path) -> anyhow::Result<canter::model::Canonical> {
+pub fn load_model(path: &Path) -> anyhow::Result<crate::model::Canonical> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    canter::glb::read(&bytes).with_context(|| format!("cannot load {}", path.display()))
+    crate::glb::read(&bytes).with_context(|| format!("cannot load {}", path.display()))
 }
