@@ -65,7 +65,9 @@ struct Meta {
     features: Vec<Feature>,
     markers: Vec<Marker>,
     zones: Vec<Zone>,
-    skin_mesh: usize,
+    #[serde(default)]
+    morph: crate::morph::MorphRules,
+    skin_mesh: Option<usize>,
 }
 
 #[derive(Serialize)]
@@ -286,16 +288,21 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         .iter()
         .map(|f| if *f { 1.0 } else { 0.0 })
         .collect();
-    let za = w.floats(&zone);
-    let fa = w.floats(&feature);
-    let skin_mesh = w.mesh(
-        "skin",
-        &model.skin.mesh,
-        skin_m,
-        vec![("_ZONE", za), ("_FEATURE", fa)],
-    );
-    let mut skin_node = node("skin".into());
-    skin_node.mesh = Some(skin_mesh);
+    // A model whose skin is not morphed yet has none: glTF has no empty meshes.
+    let skin_mesh = (!model.skin.mesh.triangles.is_empty()).then(|| {
+        let za = w.floats(&zone);
+        let fa = w.floats(&feature);
+        w.mesh(
+            "skin",
+            &model.skin.mesh,
+            skin_m,
+            vec![("_ZONE", za), ("_FEATURE", fa)],
+        )
+    });
+    let skin_node = skin_mesh.map(|m| json::Node {
+        mesh: Some(m),
+        ..node("skin".into())
+    });
 
     // Bones, then segments (nodes pushed in segment order so indices are predictable).
     let mut bone_refs = Vec::new();
@@ -349,8 +356,10 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         marker_nodes.push(base_extra + extra_nodes.len() as u32);
         extra_nodes.push(n);
     }
-    let skin_idx = base_extra + extra_nodes.len() as u32;
-    extra_nodes.push(skin_node);
+    let skin_idx = skin_node.map(|n| {
+        extra_nodes.push(n);
+        base_extra + extra_nodes.len() as u32 - 1
+    });
     let mut muscles_group = node("muscles".into());
     muscles_group.children = Some(muscle_nodes.into_iter().map(json::Index::new).collect());
     let muscles_idx = base_extra + extra_nodes.len() as u32;
@@ -373,7 +382,7 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         .map(|(i, _)| first_segment_node + i as u32)
         .collect();
     let mut top = node(format!("canter:{}", model.name));
-    let mut top_children = vec![skin_idx];
+    let mut top_children: Vec<u32> = skin_idx.into_iter().collect();
     top_children.extend(roots);
     top_children.extend([muscles_idx, markers_idx]);
     top.children = Some(top_children.into_iter().map(json::Index::new).collect());
@@ -398,7 +407,8 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         features: model.features.clone(),
         markers: model.markers.clone(),
         zones: model.zones.clone(),
-        skin_mesh: skin_mesh.value(),
+        morph: model.morph.clone(),
+        skin_mesh: skin_mesh.map(|m| m.value()),
     };
     let extras = serde_json::value::to_raw_value(&Extras { canter: &meta })?;
     w.root.extras = Some(extras);
@@ -500,19 +510,24 @@ pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
     if meta.format != FORMAT {
         return Err(GlbError::Version { found: meta.format });
     }
-    let (mesh, extra) = read_mesh(doc, blob, meta.skin_mesh)?;
-    let n = mesh.positions.len();
-    let zone: Vec<u16> = extra
-        .get("_ZONE")
-        .ok_or_else(|| GlbError::Data("skin has no _ZONE attribute".into()))?
-        .iter()
-        .map(|z| *z as u16)
-        .collect();
-    if zone.len() != n {
-        return Err(GlbError::Data(
-            "skin _ZONE count differs from the vertex count".into(),
-        ));
-    }
+    let (mesh, zone) = match meta.skin_mesh {
+        Some(index) => {
+            let (mesh, extra) = read_mesh(doc, blob, index)?;
+            let zone: Vec<u16> = extra
+                .get("_ZONE")
+                .ok_or_else(|| GlbError::Data("skin has no _ZONE attribute".into()))?
+                .iter()
+                .map(|z| *z as u16)
+                .collect();
+            if zone.len() != mesh.positions.len() {
+                return Err(GlbError::Data(
+                    "skin _ZONE count differs from the vertex count".into(),
+                ));
+            }
+            (mesh, zone)
+        }
+        None => (TriMesh::default(), Vec::new()),
+    };
     let mut bones = Vec::with_capacity(meta.bones.len());
     for b in &meta.bones {
         let (m, _) = read_mesh(doc, blob, b.mesh)?;
@@ -532,6 +547,7 @@ pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
         features: meta.features,
         markers: meta.markers,
         zones: meta.zones,
+        morph: meta.morph,
     };
     check(&model)?;
     Ok(model)
@@ -565,12 +581,15 @@ fn check(m: &Canonical) -> Result<(), GlbError> {
         crate::model::Anchor::Bone { segment, .. } => *segment < ns,
         crate::model::Anchor::Muscle { muscle, .. } => *muscle < m.muscles.len(),
     };
+    // Vertex indices refer to the skin; a model without one (components only) keeps the
+    // canonical's indices for the skin morph.
+    let vertex_ok = |v: u32| nv == 0 || v < nv;
     if m.features
         .iter()
-        .any(|f| f.vertex >= nv || !anchor_ok(&f.anchor))
+        .any(|f| !vertex_ok(f.vertex) || !anchor_ok(&f.anchor))
         || m.markers
             .iter()
-            .any(|k| k.vertex >= nv || !anchor_ok(&k.anchor))
+            .any(|k| !vertex_ok(k.vertex) || !anchor_ok(&k.anchor))
     {
         return bad("a feature or marker");
     }

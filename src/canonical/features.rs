@@ -23,6 +23,8 @@ pub enum Owner {
 pub struct ComponentSurfaces {
     bvh: Bvh,
     owner: Vec<Owner>,
+    bone_bvh: Bvh,
+    bone_owner: Vec<Owner>,
 }
 
 impl ComponentSurfaces {
@@ -38,6 +40,8 @@ impl ComponentSurfaces {
             ));
             all.append(&m);
         }
+        let bone_bvh = Bvh::new(&all);
+        let bone_owner = owner.clone();
         for (i, s) in muscles.iter().enumerate() {
             let m = s.mesh();
             owner.extend(std::iter::repeat_n(Owner::Muscle(i), m.triangles.len()));
@@ -46,13 +50,29 @@ impl ComponentSurfaces {
         Self {
             bvh: Bvh::new(&all),
             owner,
+            bone_bvh,
+            bone_owner,
         }
     }
 
-    /// Anchors `p` to the component whose surface is closest to it.
-    pub fn anchor(&self, p: DVec3, world: &[DAffine3], muscles: &[MuscleShape]) -> Option<Anchor> {
+    /// Anchors `p` to the component whose surface is closest to it (§2). A marker is a bony,
+    /// palpable landmark, so a bone within `bone_slack` metres of the nearest muscle wins.
+    pub fn anchor(
+        &self,
+        p: DVec3,
+        world: &[DAffine3],
+        muscles: &[MuscleShape],
+        bone_slack: f64,
+    ) -> Option<Anchor> {
         let c = self.bvh.closest_point(p, f64::INFINITY)?;
-        Some(match self.owner[c.triangle as usize] {
+        let owner = match self.owner[c.triangle as usize] {
+            Owner::Muscle(m) => self
+                .bone_bvh
+                .closest_point(p, c.distance + bone_slack)
+                .map_or(Owner::Muscle(m), |b| self.bone_owner[b.triangle as usize]),
+            bone => bone,
+        };
+        Some(match owner {
             Owner::Bone(seg) => Anchor::on_bone(seg, &world[seg], p),
             Owner::Muscle(m) => Anchor::on_muscle(m, &muscles[m], p),
         })

@@ -158,6 +158,7 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
         features,
         markers,
         zones,
+        morph: r.morph.clone(),
     })
 }
 
@@ -235,7 +236,7 @@ fn markers(
             let vertex = nearest_vertex(skin, skin_bvh, m.at);
             let position = skin.positions[vertex as usize];
             let anchor = comps
-                .anchor(position, world, shapes)
+                .anchor(position, world, shapes, MARKER_BONE_SLACK)
                 .unwrap_or(Anchor::Bone {
                     segment: 0,
                     local: world[0].inverse().transform_point3(position),
@@ -249,6 +250,10 @@ fn markers(
         })
         .collect()
 }
+
+/// A marker anchors to a bone rather than a muscle whose surface is at most this much
+/// (metres) nearer: markers are bony landmarks, and bones carry them more steadily.
+pub const MARKER_BONE_SLACK: f64 = 0.06;
 
 /// The skin vertex nearest to `p` (through the closest surface point's triangle).
 pub fn nearest_vertex(skin: &TriMesh, bvh: &crate::geometry::Bvh, p: DVec3) -> u32 {

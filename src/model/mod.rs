@@ -148,6 +148,8 @@ pub struct Canonical {
     pub markers: Vec<Marker>,
     /// Geodesic zones.
     pub zones: Vec<Zone>,
+    /// How measurements deform this model (from the spec's morph.toml).
+    pub morph: crate::morph::MorphRules,
 }
 
 /// The counts and checks printed by `canter canonical info`, computed from the model.

@@ -18,13 +18,14 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// The spec files, in the order they are read.
-pub const FILES: [&str; 6] = [
+pub const FILES: [&str; 7] = [
     "creature.toml",
     "skeleton.toml",
     "muscles.toml",
     "tissue.toml",
     "markers.toml",
     "zones.toml",
+    "morph.toml",
 ];
 
 /// A number, or a piecewise-linear curve of `[x, value]` keys (clamped at the ends), used
@@ -447,6 +448,8 @@ pub struct Spec {
     pub markers: MarkersSpec,
     /// zones.toml.
     pub zones: ZonesSpec,
+    /// morph.toml.
+    pub morph: crate::morph::MorphRules,
     sources: Vec<(String, String)>,
 }
 
@@ -480,6 +483,7 @@ impl Spec {
             tissue: de(dir, FILES[3], text(FILES[3]))?,
             markers: de(dir, FILES[4], text(FILES[4]))?,
             zones: de(dir, FILES[5], text(FILES[5]))?,
+            morph: de(dir, FILES[6], text(FILES[6]))?,
             sources,
         })
     }
@@ -497,6 +501,15 @@ impl Spec {
             line,
             field: field.to_string(),
         }
+    }
+
+    /// The text of one spec file (empty when it was not given).
+    pub fn source(&self, file: &str) -> &str {
+        self.sources
+            .iter()
+            .find(|(n, _)| n == file)
+            .map(|(_, t)| t.as_str())
+            .unwrap_or("")
     }
 
     /// Every line where `field = "value"` occurs in `file` (for duplicate reports).

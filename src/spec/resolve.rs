@@ -107,6 +107,8 @@ pub struct Resolved {
     pub markers: Vec<MarkerDef>,
     /// Zone names.
     pub zones: Vec<String>,
+    /// The morph rules, checked against the parts above.
+    pub morph: crate::morph::MorphRules,
 }
 
 const MIRROR: DVec3 = DVec3::new(-1.0, 1.0, 1.0);
@@ -872,13 +874,123 @@ impl Spec {
                 missing,
             });
         }
+        self.check_morph(&segs, &muscles, &tissues)?;
         Ok(Resolved {
             segments: segs,
             muscles,
             tissues,
             markers,
             zones,
+            morph: self.morph.clone(),
         })
+    }
+
+    /// Checks that the morph rules name parts, markers and measurements that exist.
+    fn check_morph(
+        &self,
+        segs: &[SegmentDef],
+        muscles: &[MuscleDef],
+        tissues: &[TissueDef],
+    ) -> Result<(), SpecError> {
+        const MO: &str = "morph.toml";
+        let ids: Vec<String> = protocol::markers().iter().map(|m| m.id.clone()).collect();
+        let marker_ok = |id: &str| ids.iter().any(|m| m == id);
+        let seg_names: Vec<String> = segs.iter().map(|s| s.name.clone()).collect();
+        let invalid = |field: &str, value: &str, message: String| SpecError::Invalid {
+            at: self.locate(MO, field, value),
+            message,
+        };
+        for (seg, list) in &self.morph.joints {
+            if !seg_names
+                .iter()
+                .any(|n| crate::morph::rules::matches(seg, n))
+            {
+                return Err(self.unknown(MO, seg, seg, seg, "segment", seg_names.iter()));
+            }
+            if list.len() < 3 {
+                return Err(SpecError::Invalid {
+                    at: SpecLocation {
+                        file: self.dir.join(MO),
+                        line: find_line_key(&self.morph_source(), seg),
+                        field: seg.clone(),
+                    },
+                    message: format!(
+                        "the joint rule of `{seg}` needs at least three markers, has {}",
+                        list.len()
+                    ),
+                });
+            }
+            for id in list {
+                if !marker_ok(id) {
+                    return Err(SpecError::UnknownMarker {
+                        at: self.locate(MO, seg, id),
+                        id: id.clone(),
+                        hint: closest_name(id, ids.iter(), false),
+                    });
+                }
+            }
+        }
+        let tape_ids: Vec<String> = protocol::tape().iter().map(|t| t.id.clone()).collect();
+        for r in &self.morph.scale {
+            for id in &r.markers {
+                if !marker_ok(id) {
+                    return Err(SpecError::UnknownMarker {
+                        at: self.locate(MO, "markers", id),
+                        id: id.clone(),
+                        hint: closest_name(id, ids.iter(), false),
+                    });
+                }
+            }
+            if let Some(t) = &r.tape {
+                if !tape_ids.contains(t) {
+                    return Err(invalid(
+                        "tape",
+                        t,
+                        format!(
+                            "`{t}` is not in the tape protocol{}",
+                            closest_name(t, tape_ids.iter(), false)
+                        ),
+                    ));
+                }
+            }
+            let any = |pats: &[String], names: &mut dyn Iterator<Item = &String>| {
+                let names: Vec<&String> = names.collect();
+                pats.iter()
+                    .find(|p| {
+                        let bare = p.split('@').next().unwrap_or(p);
+                        !names.iter().any(|n| crate::morph::rules::matches(bare, n))
+                    })
+                    .cloned()
+            };
+            if let Some(p) = any(&r.segments, &mut seg_names.iter()) {
+                return Err(invalid(
+                    "name",
+                    &r.name,
+                    format!("scale rule `{}`: no segment matches `{p}`", r.name),
+                ));
+            }
+            let tnames: Vec<String> = tissues.iter().map(|t| t.name.clone()).collect();
+            if let Some(p) = any(&r.tissues, &mut tnames.iter()) {
+                return Err(invalid(
+                    "name",
+                    &r.name,
+                    format!("scale rule `{}`: no tissue matches `{p}`", r.name),
+                ));
+            }
+            let mnames: Vec<String> = muscles.iter().map(|m| m.name.clone()).collect();
+            if let Some(p) = any(&r.muscles, &mut mnames.iter()) {
+                return Err(invalid(
+                    "name",
+                    &r.name,
+                    format!("scale rule `{}`: no muscle matches `{p}`", r.name),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn morph_source(&self) -> String {
+        self.source("morph.toml").to_string()
     }
 
     fn duplicate(&self, file: &str, field: &str, name: &str) -> SpecError {
@@ -910,6 +1022,16 @@ impl Spec {
             hint: closest_name(name, names, true),
         }
     }
+}
+
+/// Line of the first `key = ...` assignment.
+fn find_line_key(text: &str, key: &str) -> usize {
+    text.lines()
+        .position(|l| {
+            l.trim_start().starts_with(&format!("{key} ="))
+                || l.trim_start().starts_with(&format!("{key}="))
+        })
+        .map_or(0, |i| i + 1)
 }
 
 fn in_range(i: i64, a: i64, b: i64) -> bool {

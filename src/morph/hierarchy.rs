@@ -1,0 +1,196 @@
+//! Placing the segment hierarchy on the target (§3.2, from 3D markers). Joint centres with
+//! a rule are carried by their markers; chains between two of them (vertebrae) are rotated
+//! onto the measured end-to-end segment with the rest of the translation spread along them;
+//! the remaining segments follow their parents. Each segment then turns to point at its
+//! morphed child, and its bone is stretched to the new length.
+
+use super::fit::{Similarity, fit};
+use crate::model::{Canonical, Side};
+use glam::{DAffine3, DMat3, DQuat, DVec3};
+
+/// The placed hierarchy: a rigid frame and a local bone scale per segment.
+#[derive(Clone, Debug)]
+pub struct Placement {
+    /// World transform of each segment (rotation and translation only).
+    pub frames: Vec<DAffine3>,
+    /// Linear map applied to everything fixed in the segment's frame (bone mesh, muscle
+    /// attachments, tissue centres, anchors): the hierarchy's stretch, then the
+    /// conformational scales.
+    pub scales: Vec<DMat3>,
+    /// The overall scale of the target relative to the canonical.
+    pub overall: f64,
+}
+
+/// The marker indices of each segment's joint rule (right side uses the `r_` twins).
+pub fn rule_markers(model: &Canonical) -> Vec<Option<Vec<usize>>> {
+    model
+        .segments
+        .iter()
+        .map(|s| {
+            let bare = s
+                .name
+                .strip_prefix("l_")
+                .or_else(|| s.name.strip_prefix("r_"))
+                .unwrap_or(&s.name);
+            let list = model
+                .morph
+                .joints
+                .get(&s.name)
+                .or_else(|| model.morph.joints.get(bare))?;
+            let ids: Option<Vec<usize>> = list
+                .iter()
+                .map(|id| {
+                    let id = match s.side {
+                        Side::Right => super::align::twin(id)
+                            .filter(|_| id.starts_with("l_"))
+                            .unwrap_or(id.clone()),
+                        _ => id.clone(),
+                    };
+                    super::align::index(&id)
+                })
+                .collect();
+            ids
+        })
+        .collect()
+}
+
+/// The child whose joint is the segment's far end, if any.
+fn primary_child(model: &Canonical, i: usize) -> Option<usize> {
+    let s = &model.segments[i];
+    let tip = s.world_from_segment.transform_point3(s.tip);
+    let len = s.tip.length().max(1e-9);
+    model
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.parent == Some(i))
+        .map(|(j, c)| (j, c.world_from_segment.translation.distance(tip)))
+        .filter(|(_, d)| *d < 0.05 * len)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(j, _)| j)
+}
+
+/// Places the hierarchy on `target` (complete, world frame), given the canonical markers.
+pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placement {
+    let n = model.segments.len();
+    let overall = fit(canonical, target, true).map_or(1.0, |s| s.scale);
+    let rules = rule_markers(model);
+    let joint_c: Vec<DVec3> = model
+        .segments
+        .iter()
+        .map(|s| s.world_from_segment.translation)
+        .collect();
+    let mut joint: Vec<Option<DVec3>> = vec![None; n];
+    let mut rule_fit: Vec<Option<Similarity>> = vec![None; n];
+    // 1. Joints with rules.
+    for i in 0..n {
+        if let Some(idx) = &rules[i] {
+            let s: Vec<DVec3> = idx.iter().map(|&k| canonical[k]).collect();
+            let d: Vec<DVec3> = idx.iter().map(|&k| target[k]).collect();
+            if let Some(f) = fit(&s, &d, true) {
+                joint[i] = Some(f.apply(joint_c[i]));
+                rule_fit[i] = Some(f);
+            }
+        }
+    }
+    let primary: Vec<Option<usize>> = (0..n).map(|i| primary_child(model, i)).collect();
+    // 2. Chains between a ruled ancestor and a ruled descendant (§3.2).
+    for d in 0..n {
+        if joint[d].is_none() || rules[d].is_none() {
+            continue;
+        }
+        // Walk up through parents whose primary child is the previous segment: a chain is
+        // the main line of a column, never a side branch (the scapula hangs from T4, the
+        // sternum from T8; neither bends the thoracic chain).
+        let mut path = vec![d];
+        let mut a = model.segments[d].parent;
+        let mut below = d;
+        while let Some(p) = a {
+            if primary[p] != Some(below) {
+                a = None;
+                break;
+            }
+            if rule_fit[p].is_some() {
+                break;
+            }
+            path.push(p);
+            below = p;
+            a = model.segments[p].parent;
+        }
+        let Some(a) = a else { continue };
+        if path.len() < 2 {
+            continue;
+        }
+        path.push(a);
+        path.reverse(); // a, u1, ..., d
+        let (p0, pn) = (joint_c[a], joint_c[d]);
+        let (Some(q0), Some(qn)) = (joint[a], joint[d]) else {
+            continue;
+        };
+        let rot = DQuat::from_rotation_arc(
+            (pn - p0).normalize_or(DVec3::Z),
+            (qn - q0).normalize_or(DVec3::Z),
+        );
+        let placed: Vec<DVec3> = path.iter().map(|&k| q0 + rot * (joint_c[k] - p0)).collect();
+        let residual = qn - placed[placed.len() - 1];
+        let mut arc = vec![0.0];
+        for w in path.windows(2) {
+            let l = arc[arc.len() - 1] + joint_c[w[0]].distance(joint_c[w[1]]);
+            arc.push(l);
+        }
+        let total = arc[arc.len() - 1].max(1e-9);
+        for (k, &seg) in path.iter().enumerate().skip(1).take(path.len() - 2) {
+            joint[seg] = Some(placed[k] + residual * (arc[k] / total));
+        }
+    }
+    // 3. Frames and stretches, parents first (segments are stored parents first).
+    let mut frames = vec![DAffine3::IDENTITY; n];
+    let mut scales = vec![DMat3::IDENTITY; n];
+    let mut delta = vec![DQuat::IDENTITY; n];
+    for i in 0..n {
+        let seg = &model.segments[i];
+        let rest = seg.world_from_segment;
+        let rest_rot = DQuat::from_mat3(&rest.matrix3);
+        let parent_delta = seg
+            .parent
+            .map_or(rule_fit[i].map_or(DQuat::IDENTITY, |f| f.rotation), |p| {
+                delta[p]
+            });
+        let j = match (joint[i], seg.parent) {
+            (Some(j), _) => j,
+            (None, Some(p)) => {
+                frames[p].transform_point3(scales[p] * seg.parent_from_segment.translation)
+            }
+            (None, None) => rest.translation * overall,
+        };
+        let child = primary[i];
+        let (d, stretch) = match child.and_then(|c| joint[c].map(|jc| (c, jc))) {
+            Some((c, jc)) => {
+                let dc = joint_c[c] - joint_c[i];
+                let dt = jc - j;
+                let turn = DQuat::from_rotation_arc(
+                    (parent_delta * dc).normalize_or(DVec3::Z),
+                    dt.normalize_or(DVec3::Z),
+                );
+                let stretch =
+                    (dt.length() / dc.length().max(1e-9)).clamp(0.3 * overall, 3.0 * overall);
+                (turn * parent_delta, stretch)
+            }
+            None => match rule_fit[i] {
+                Some(f) => (f.rotation, f.scale),
+                None => (parent_delta, overall),
+            },
+        };
+        // Across the segment: the local size of its rule's markers, else the overall scale
+        // (conformational scales refine both below).
+        let across = rule_fit[i].map_or(overall, |f| f.scale);
+        delta[i] = d;
+        frames[i] = DAffine3::from_rotation_translation(d * rest_rot, j);
+        scales[i] = DMat3::from_diagonal(DVec3::new(across, across, stretch));
+    }
+    Placement {
+        frames,
+        scales,
+        overall,
+    }
+}

@@ -1,0 +1,138 @@
+//! Morphing the internal components (§3): from a target's 89 markers (or its tape
+//! measurements, through markers estimated from them) to a morphed segment hierarchy,
+//! bones, muscles and tissue, inside out.
+
+pub mod fit;
+pub mod rules;
+
+pub use rules::{MorphRules, ScaleRule};
+pub mod align;
+pub mod components;
+pub mod hierarchy;
+pub mod tape;
+
+pub use components::AppliedScale;
+
+use crate::model::Canonical;
+use glam::DVec3;
+
+/// Why a morph cannot run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MorphError {
+    /// Not enough markers to place the animal: take at least these.
+    #[error(
+        "too few markers to morph: {taken} taken; the morph needs at least {need}, and these: {missing:?}"
+    )]
+    TooFewMarkers {
+        /// How many were taken.
+        taken: usize,
+        /// How many it needs.
+        need: usize,
+        /// Ids it cannot do without.
+        missing: Vec<String>,
+    },
+    /// Not enough measurements to size the animal.
+    #[error("too few measurements to morph: give at least one of {missing:?}")]
+    TooFewMeasurements {
+        /// What is needed.
+        missing: Vec<String>,
+    },
+    /// The markers are degenerate (all at one point, or on a line).
+    #[error("the markers are degenerate (coincident or collinear); check the unit and the data")]
+    Degenerate,
+}
+
+/// The result of the component morph.
+#[derive(Clone, Debug)]
+pub struct ComponentMorph {
+    /// The morphed model (no skin yet: that is the skin morph's job).
+    pub model: Canonical,
+    /// Digitizer frame to world frame (rigid).
+    pub world_from_input: fit::Similarity,
+    /// The target's markers in the world frame, protocol order (estimated ones included).
+    pub markers: Vec<DVec3>,
+    /// Ids of markers that were estimated.
+    pub estimated: Vec<String>,
+    /// Overall scale of the target relative to the canonical.
+    pub scale: f64,
+    /// The conformational scale values applied.
+    pub scales: Vec<AppliedScale>,
+}
+
+/// Markers the morph cannot do without: the hooves (ground and heading) and the pelvis
+/// (root frame, §3.2).
+pub const REQUIRED: [&str; 7] = [
+    "l_fore_toe",
+    "r_fore_toe",
+    "l_hind_toe",
+    "r_hind_toe",
+    "l_tuber_coxae",
+    "r_tuber_coxae",
+    "tail_base",
+];
+
+/// Morphs `canonical`'s components to a target given by its markers (digitizer frame,
+/// metres, protocol order; `None` for markers not taken).
+pub fn from_markers(
+    canonical: &Canonical,
+    target: &[Option<DVec3>],
+) -> Result<ComponentMorph, MorphError> {
+    let ids = crate::protocol::markers();
+    let taken = target.iter().filter(|p| p.is_some()).count();
+    let missing: Vec<String> = REQUIRED
+        .iter()
+        .filter(|id| align::index(id).is_none_or(|i| target.get(i).copied().flatten().is_none()))
+        .map(|s| s.to_string())
+        .collect();
+    const NEED: usize = 12;
+    if taken < NEED || !missing.is_empty() || target.len() != ids.len() {
+        return Err(MorphError::TooFewMarkers {
+            taken,
+            need: NEED,
+            missing,
+        });
+    }
+    let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
+    let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
+    let world = align::world_frame(&canon, &full).ok_or(MorphError::Degenerate)?;
+    let aligned: Vec<DVec3> = full.iter().map(|p| world.apply(*p)).collect();
+    let placement = hierarchy::place(canonical, &canon, &aligned);
+    let dist = |pair: &[String; 2], pts: &[DVec3]| {
+        let (a, b) = (align::index(&pair[0])?, align::index(&pair[1])?);
+        Some(pts[a].distance(pts[b]))
+    };
+    let scales = components::rule_scales(canonical, placement.overall, &|pair| {
+        Some((dist(pair, &aligned)?, dist(pair, &canon)?))
+    });
+    let model = components::morphed_model(canonical, &placement, &scales);
+    Ok(ComponentMorph {
+        model,
+        world_from_input: world,
+        markers: aligned,
+        estimated,
+        scale: placement.overall,
+        scales,
+    })
+}
+
+/// Morphs `canonical`'s components to a target given by tape measurements (metres, tape
+/// protocol order; `None` where not taken): markers are estimated from the measurements,
+/// then placed like digitized ones.
+pub fn from_tape(
+    canonical: &Canonical,
+    measurements: &[Option<f64>],
+) -> Result<ComponentMorph, MorphError> {
+    let markers = tape::estimate_markers(canonical, measurements).ok_or_else(|| {
+        MorphError::TooFewMeasurements {
+            missing: vec!["withers_height (or croup_height, or body_length)".to_string()],
+        }
+    })?;
+    let all: Vec<Option<DVec3>> = markers.into_iter().map(Some).collect();
+    let mut m = from_markers(canonical, &all)?;
+    m.estimated = crate::protocol::markers()
+        .iter()
+        .map(|k| k.id.clone())
+        .collect();
+    Ok(m)
+}
