@@ -19,6 +19,7 @@ pub mod cli;
 pub mod digitizer;
 pub mod geometry;
 pub mod glb;
+pub mod input;
 pub mod model;
 pub mod protocol;
 pub mod render;
