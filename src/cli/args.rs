@@ -31,6 +31,10 @@ pub enum Command {
     Digitizer(super::digitizer::DigitizerCommand),
     /// Replay a recorded serial session and print the points it captures.
     Replay(super::digitizer::ReplayArgs),
+    /// Print the marker protocol: the 89 landmarks to digitize, in capture order.
+    Markers(super::protocols::ProtocolArgs),
+    /// Print the tape protocol: the 30 stick, tape and caliper measurements.
+    Measurements(super::protocols::ProtocolArgs),
 }
 
 /// `canter demo`.

@@ -6,6 +6,7 @@ mod canonical;
 mod demo;
 pub mod digitizer;
 mod paths;
+pub mod protocols;
 mod render;
 
 pub use args::{Cli, Command};
@@ -21,5 +22,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         Command::Ports(a) => digitizer::run_ports(&a, out),
         Command::Digitizer(c) => digitizer::run_digitizer(&c, out),
         Command::Replay(a) => digitizer::run_replay(&a, out),
+        Command::Markers(a) => protocols::run_markers(&a, out),
+        Command::Measurements(a) => protocols::run_measurements(&a, out),
     }
 }
