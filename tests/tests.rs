@@ -7,3 +7,4 @@ mod canonical;
 mod cli;
 mod digitizer;
 mod gltf_validator;
+mod input;
