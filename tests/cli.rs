@@ -58,8 +58,8 @@ fn a_bad_spec_fails_naming_file_line_and_field_and_keeps_the_old_artifact() {
         ),
         (
             "creature.toml",
-            "cell = 0.0185",
-            "cell = 0.01.85",
+            "cell = 0.018",
+            "cell = 0.01.8",
             "field `cell`",
         ),
     ];

@@ -8,3 +8,4 @@ mod cli;
 mod digitizer;
 mod gltf_validator;
 mod input;
+mod morph;

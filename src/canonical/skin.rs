@@ -37,33 +37,50 @@ pub fn primitives(
     r: &Resolved,
     muscles: &[MuscleShape],
     p: &SkinParams,
-) -> (Vec<Primitive>, Vec<u32>) {
+) -> (Vec<Primitive>, Vec<u32>, Vec<f64>) {
     let mut prims = Vec::new();
     let mut groups = Vec::new();
-    let close = |prims: &Vec<Primitive>, groups: &mut Vec<u32>| {
-        let g = groups.last().map_or(0, |g| g + 1);
+    let mut blends = Vec::new();
+    let zone_blend = |zone: usize| {
+        let name = &r.zones[zone];
+        let bare = name
+            .strip_prefix("l_")
+            .or_else(|| name.strip_prefix("r_"))
+            .unwrap_or(name);
+        p.zone_blend.get(bare).copied().unwrap_or(p.blend)
+    };
+    let mut close = |prims: &Vec<Primitive>, groups: &mut Vec<u32>, blend: f64| {
+        if groups.len() == prims.len() {
+            return;
+        }
+        let g = blends.len() as u32;
         groups.resize(prims.len(), g);
+        blends.push(blend);
     };
     for s in &r.segments {
         let Some(b) = &s.bone else { continue };
+        let blend = zone_blend(s.zone);
         if !b.skin {
             continue;
         }
+        let inflate = b.inflate.unwrap_or(p.bone_inflate);
         for t in &b.tubes {
             let centers: Vec<DVec3> = t.sections.iter().map(|s| s.center).collect();
             let frames = section_frames(&centers, t.side);
-            tube_pieces(&t.sections, &frames, p.bone_inflate, &mut prims);
+            tube_pieces(&t.sections, &frames, inflate, &mut prims);
         }
         for e in &b.blobs {
             prims.push(Primitive::Ellipsoid {
                 center: e.center,
                 axes: e.axes,
-                radii: e.radii + DVec3::splat(p.bone_inflate),
+                radii: e.radii + DVec3::splat(inflate),
             });
         }
-        close(&prims, &mut groups);
+        close(&prims, &mut groups, blend);
     }
-    for m in muscles {
+    for (m, def) in muscles.iter().zip(&r.muscles) {
+        let ends = [def.points[0].0, def.points[def.points.len() - 1].0];
+        let blend = zone_blend(r.segments[ends[0]].zone).min(zone_blend(r.segments[ends[1]].zone));
         // Muscles fade into their attachments instead of ending in a step.
         let n = m.centers.len();
         let sections: Vec<Section> = m
@@ -81,7 +98,7 @@ pub fn primitives(
             })
             .collect();
         tube_pieces(&sections, &m.frames, p.muscle_inflate, &mut prims);
-        close(&prims, &mut groups);
+        close(&prims, &mut groups, blend);
     }
     for t in &r.tissues {
         prims.push(Primitive::Ellipsoid {
@@ -89,13 +106,13 @@ pub fn primitives(
             axes: t.blob.axes,
             radii: t.blob.radii + DVec3::splat(p.tissue_inflate),
         });
-        close(&prims, &mut groups);
+        close(&prims, &mut groups, zone_blend(r.segments[t.segment].zone));
     }
-    (prims, groups)
+    (prims, groups, blends)
 }
 
 /// The skin field, clipped at the ground y = 0.
 pub fn field(r: &Resolved, muscles: &[MuscleShape], p: &SkinParams) -> SkinField {
-    let (prims, groups) = primitives(r, muscles, p);
-    SkinField::new(prims, groups, p.blend, 0.0)
+    let (prims, groups, blends) = primitives(r, muscles, p);
+    SkinField::new(prims, groups, blends, 0.0)
 }

@@ -35,6 +35,10 @@ pub enum Command {
     Markers(super::protocols::ProtocolArgs),
     /// Print the tape protocol: the 30 stick, tape and caliper measurements.
     Measurements(super::protocols::ProtocolArgs),
+    /// Morph the canonical's components to a target given by markers or tape (§3).
+    Morph(super::morph::MorphArgs),
+    /// Make a synthetic target horse: markers, tape sheet and the true model.
+    Synth(super::morph::SynthArgs),
 }
 
 /// `canter demo`.

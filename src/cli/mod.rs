@@ -5,6 +5,7 @@ pub mod args;
 mod canonical;
 mod demo;
 pub mod digitizer;
+pub mod morph;
 mod paths;
 pub mod protocols;
 mod render;
@@ -24,5 +25,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         Command::Replay(a) => digitizer::run_replay(&a, out),
         Command::Markers(a) => protocols::run_markers(&a, out),
         Command::Measurements(a) => protocols::run_measurements(&a, out),
+        Command::Morph(a) => morph::run_morph(&a, out),
+        Command::Synth(a) => morph::run_synth(&a, out),
     }
 }

@@ -157,7 +157,7 @@ impl Primitive {
 pub struct SkinField {
     primitives: Vec<Primitive>,
     groups: Vec<u32>,
-    blend: f64,
+    group_blend: Vec<f64>,
     ground: f64,
     cutoff: f64,
     lo: DVec3,
@@ -169,8 +169,15 @@ pub struct SkinField {
 impl SkinField {
     /// Prepares the field and its spatial index (blocks of `block` metres listing the
     /// primitives that can matter there). `groups[i]` is the component primitive `i`
-    /// belongs to; a component's primitives must be consecutive.
-    pub fn new(primitives: Vec<Primitive>, groups: Vec<u32>, blend: f64, ground: f64) -> Self {
+    /// belongs to (a component's primitives must be consecutive) and `group_blend[g]` the
+    /// blend radius of component `g`.
+    pub fn new(
+        primitives: Vec<Primitive>,
+        groups: Vec<u32>,
+        group_blend: Vec<f64>,
+        ground: f64,
+    ) -> Self {
+        let blend = group_blend.iter().copied().fold(1e-4, f64::max);
         let cutoff = 8.0 * blend.max(1e-4);
         let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
         for p in &primitives {
@@ -209,7 +216,7 @@ impl SkinField {
         Self {
             primitives,
             groups,
-            blend,
+            group_blend,
             ground,
             cutoff,
             lo,
@@ -250,16 +257,17 @@ impl SkinField {
     fn smooth_min(&self, p: DVec3, list: &[u32]) -> f64 {
         // Exact union within a group (the pieces of one bone or muscle), then a
         // log-sum-exp smooth minimum across groups. Blending whole components rather than
-        // pieces keeps the union from swelling where a bone is made of many pieces.
-        let k = self.blend;
-        let mut m = self.cutoff;
-        let mut sum = 0.0;
-        let add = |d: f64, m: &mut f64, sum: &mut f64| {
-            if d < *m {
-                *sum *= ((d - *m) / k).exp();
-                *m = d;
+        // pieces keeps the union from swelling where a bone is made of many pieces. Each
+        // group has its own blend radius (small over the cannons, large over the trunk);
+        // the radius used at `p` is the groups' radii weighted by nearness, so it varies
+        // smoothly and the surface has no step where the nearest group changes.
+        let mut near: [(f64, f64); 48] = [(0.0, 0.0); 48];
+        let mut count = 0;
+        let mut push = |d: f64, k: f64| {
+            if count < near.len() {
+                near[count] = (d, k);
+                count += 1;
             }
-            *sum += (-(d - *m) / k).exp();
         };
         let mut group = u32::MAX;
         let mut gmin = self.cutoff;
@@ -267,7 +275,7 @@ impl SkinField {
             let g = self.groups[i as usize];
             if g != group {
                 if group != u32::MAX {
-                    add(gmin, &mut m, &mut sum);
+                    push(gmin, self.group_blend[group as usize]);
                 }
                 group = g;
                 gmin = self.cutoff;
@@ -275,13 +283,23 @@ impl SkinField {
             gmin = gmin.min(self.primitives[i as usize].distance(p).min(self.cutoff));
         }
         if group != u32::MAX {
-            add(gmin, &mut m, &mut sum);
+            push(gmin, self.group_blend[group as usize]);
         }
-        if sum <= 0.0 {
-            self.cutoff
-        } else {
-            m - k * sum.ln()
+        let near = &near[..count];
+        if near.is_empty() {
+            return self.cutoff;
         }
+        let m = near.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+        let kmax = near.iter().map(|x| x.1).fold(1e-6, f64::max);
+        let (mut wk, mut w) = (0.0, 0.0);
+        for &(d, k) in near {
+            let e = (-(d - m) / kmax).exp();
+            wk += e * k;
+            w += e;
+        }
+        let k = (wk / w).max(1e-6);
+        let sum: f64 = near.iter().map(|&(d, _)| (-(d - m) / k).exp()).sum();
+        m - k * sum.ln()
     }
 
     /// Gradient by central differences.
@@ -515,7 +533,8 @@ mod tests {
             },
         ];
         let groups = (0..prims.len() as u32).collect();
-        let field = SkinField::new(prims, groups, 0.01, 0.0);
+        let blends = vec![0.01; prims.len()];
+        let field = SkinField::new(prims, groups, blends, 0.0);
         let mut mesh = polygonize(&field, 0.02, &|_| {});
         let t = mesh.topology();
         assert!(t.watertight && t.manifold, "{t:?}");

@@ -301,8 +301,8 @@ impl TriMesh {
         }
         let (_, components) = self.triangle_components();
         MeshTopology {
-            watertight: boundary == 0 && nonmanifold == 0,
-            manifold: nonmanifold == 0 && bad_vertices == 0,
+            watertight: boundary == 0 && nonmanifold == 0 && !self.triangles.is_empty(),
+            manifold: nonmanifold == 0 && bad_vertices == 0 && !self.triangles.is_empty(),
             components,
             boundary_edges: boundary,
             nonmanifold_edges: nonmanifold,

@@ -26,11 +26,14 @@ fn along(u: DVec3, k: f64) -> DMat3 {
     DMat3::IDENTITY + DMat3::from_cols(u * u.x, u * u.y, u * u.z) * (k - 1.0)
 }
 
+/// Measures a dimension between two markers: (target, canonical), metres.
+pub type DimensionMeasure<'a> = dyn Fn(&[String; 2]) -> Option<(f64, f64)> + 'a;
+
 /// Each rule's measured ratio, given a dimension measure for the target and the canonical.
 pub fn rule_scales(
     model: &Canonical,
     overall: f64,
-    measure: &dyn Fn(&[String; 2]) -> Option<(f64, f64)>,
+    measure: &DimensionMeasure,
 ) -> Vec<AppliedScale> {
     model
         .morph

@@ -85,6 +85,10 @@ pub struct SkinParams {
     pub cell: f64,
     /// Blend radius of the smooth union, metres.
     pub blend: f64,
+    /// Blend radius by zone (paired zones without prefix), where it differs from `blend`:
+    /// small over the lower legs, whose bones and tendons show through the skin.
+    #[serde(default)]
+    pub zone_blend: std::collections::BTreeMap<String, f64>,
     /// Tangential relaxation passes after polygonizing.
     pub relax_passes: usize,
     /// Skin thickness over bone, metres.
@@ -250,6 +254,9 @@ pub struct BoneSpec {
     /// Whether the skin wraps this bone (false for bones deep inside tissue).
     #[serde(default = "yes")]
     pub skin: bool,
+    /// Skin thickness over this bone, metres, when it differs from the creature's
+    /// `skin.bone_inflate` (thin over the cannons).
+    pub inflate: Option<f64>,
 }
 
 fn yes() -> bool {

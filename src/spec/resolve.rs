@@ -38,6 +38,8 @@ pub struct BoneGeom {
     pub blobs: Vec<BlobGeom>,
     /// Whether the skin wraps it.
     pub skin: bool,
+    /// Skin thickness over it, when not the creature's default.
+    pub inflate: Option<f64>,
 }
 
 /// A resolved segment.
@@ -162,6 +164,7 @@ impl BoneGeom {
             tubes: self.tubes.iter().map(TubeGeom::mirrored).collect(),
             blobs: self.blobs.iter().map(BlobGeom::mirrored).collect(),
             skin: self.skin,
+            inflate: self.inflate,
         }
     }
 }
@@ -233,6 +236,7 @@ fn zone_name(zones: &HashMap<String, bool>, zone: &str, side: Side) -> String {
 fn bone_geom(b: &BoneSpec) -> BoneGeom {
     let mut g = BoneGeom {
         skin: b.skin,
+        inflate: b.inflate,
         ..Default::default()
     };
     for t in &b.tube {
@@ -560,6 +564,7 @@ impl Spec {
                         tubes: vec![tube],
                         blobs: vec![],
                         skin: false,
+                        inflate: None,
                     }),
                     long: None,
                     vertebra: None,
@@ -941,17 +946,15 @@ impl Spec {
                     });
                 }
             }
-            if let Some(t) = &r.tape {
-                if !tape_ids.contains(t) {
-                    return Err(invalid(
-                        "tape",
-                        t,
-                        format!(
-                            "`{t}` is not in the tape protocol{}",
-                            closest_name(t, tape_ids.iter(), false)
-                        ),
-                    ));
-                }
+            if let Some(t) = r.tape.as_ref().filter(|t| !tape_ids.contains(t)) {
+                return Err(invalid(
+                    "tape",
+                    t,
+                    format!(
+                        "`{t}` is not in the tape protocol{}",
+                        closest_name(t, tape_ids.iter(), false)
+                    ),
+                ));
             }
             let any = |pats: &[String], names: &mut dyn Iterator<Item = &String>| {
                 let names: Vec<&String> = names.collect();
