@@ -301,3 +301,33 @@ fn synth_and_morph_commands_write_a_model_and_a_report() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("withers_height"), "{}", stderr(&o));
 }
+
+/// Regression: a 1:9 scale model used to morph with muscle-anchored markers (withers, T13)
+/// several centimetres off, because parts of the muscle anchors did not scale.
+#[test]
+fn the_morph_is_scale_invariant() {
+    let c = canonical();
+    for scale in [1.0, 1.0 / 9.0] {
+        let pts: Vec<Option<DVec3>> = c.markers.iter().map(|m| Some(m.position * scale)).collect();
+        let m = canter::morph::from_markers(&c, &pts).expect("morph");
+        let worst = m
+            .model
+            .markers
+            .iter()
+            .zip(&m.markers)
+            .map(|(k, p)| (k.position.distance(*p) / scale, k.id.clone()))
+            .fold((0.0, String::new()), |a, b| if b.0 > a.0 { b } else { a });
+        assert!(
+            worst.0 < 0.02,
+            "scale {scale}: {} off by {:.1} mm at full size (anchor {:?})",
+            worst.1,
+            worst.0 * 1e3,
+            c.marker(&worst.1).map(|k| k.anchor)
+        );
+        assert!(
+            (m.scale - scale).abs() < 1e-6 * scale.max(1.0),
+            "{}",
+            m.scale
+        );
+    }
+}

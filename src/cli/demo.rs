@@ -1,6 +1,6 @@
-//! `canter demo`: the main job on the bundled example. For now: load the canonical horse,
-//! print its summary, render it, and replay the recorded digitization of a 1:9 scale model
-//! through the serial decoder (the morph from those points comes with the morph stage).
+//! `canter demo`: the main job on the bundled examples. Load the canonical horse, print its
+//! summary and render it; replay the recorded digitization of a 1:9 scale model through
+//! the serial decoder; morph the components to those points and to a pony's tape sheet.
 
 use super::args::DemoArgs;
 use super::paths;
@@ -95,6 +95,36 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         replay.device.serial,
         points_file.display()
     )?;
+    // The component morph (§3) to the two bundled examples: the scale model's digitized
+    // markers, and a pony's tape sheet.
+    for (name, markers, tape) in [
+        ("scale-model", Some(points_file.clone()), None),
+        (
+            "pony-tape",
+            None,
+            Some(paths::bundled("protocols/examples/pony-tape.csv")),
+        ),
+    ] {
+        let args = super::morph::MorphArgs {
+            markers,
+            tape,
+            canonical: Some(path.clone()),
+            out: a.out.join(name),
+            json: false,
+        };
+        super::morph::run_morph(&args, out)?;
+        let morphed = paths::load_model(&a.out.join(name).join("morphed.glb"))?;
+        let opts = RenderOptions {
+            view: View::Side,
+            caption: Some(format!("morphed components: {name}")),
+            ..Default::default()
+        };
+        let layers = [Layer::Bones, Layer::Muscles, Layer::Tissue, Layer::Markers];
+        let png = crate::render::render(&crate::scene::scene(&morphed, &layers), &opts).to_png()?;
+        let file = a.out.join(name).join("components-side.png");
+        paths::write_atomic(&file, &png)?;
+        writeln!(out, "wrote {}", file.display())?;
+    }
     writeln!(
         out,
         "demo finished in {:.1} s",

@@ -149,12 +149,26 @@ pub fn morphed_model(
     }
     let frames: Vec<DAffine3> = out.segments.iter().map(|s| s.world_from_segment).collect();
     let shapes: Vec<_> = out.muscles.iter().map(|m| m.shape(&frames)).collect();
+    // A bone anchor is fixed in its segment's (scaled) frame; a muscle anchor's parameters
+    // are relative to the slices, but its offset and residual are lengths: they scale too.
     let follow = |a: &Anchor| match *a {
         Anchor::Bone { segment, local } => Anchor::Bone {
             segment,
             local: scales[segment] * local,
         },
-        m => m,
+        Anchor::Muscle {
+            muscle,
+            s,
+            angle,
+            offset,
+            residual,
+        } => Anchor::Muscle {
+            muscle,
+            s,
+            angle,
+            offset: offset * o,
+            residual: residual * o,
+        },
     };
     for f in &mut out.features {
         f.anchor = follow(&f.anchor);

@@ -94,6 +94,29 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         }
     }
     let primary: Vec<Option<usize>> = (0..n).map(|i| primary_child(model, i)).collect();
+    let tips: Vec<Option<usize>> = model
+        .segments
+        .iter()
+        .map(|s| {
+            let bare = s
+                .name
+                .strip_prefix("l_")
+                .or_else(|| s.name.strip_prefix("r_"))
+                .unwrap_or(&s.name);
+            let id = model
+                .morph
+                .tips
+                .get(&s.name)
+                .or_else(|| model.morph.tips.get(bare))?;
+            let id = match s.side {
+                Side::Right => super::align::twin(id)
+                    .filter(|_| id.starts_with("l_"))
+                    .unwrap_or(id.clone()),
+                _ => id.clone(),
+            };
+            super::align::index(&id)
+        })
+        .collect();
     // 2. Chains between a ruled ancestor and a ruled descendant (§3.2).
     for d in 0..n {
         if joint[d].is_none() || rules[d].is_none() {
@@ -131,7 +154,12 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
             (pn - p0).normalize_or(DVec3::Z),
             (qn - q0).normalize_or(DVec3::Z),
         );
-        let placed: Vec<DVec3> = path.iter().map(|&k| q0 + rot * (joint_c[k] - p0)).collect();
+        // The canonical chain at the animal's size, rotated onto the measured end-to-end
+        // segment; what is left of the end's translation is spread along the chain.
+        let placed: Vec<DVec3> = path
+            .iter()
+            .map(|&k| q0 + rot * ((joint_c[k] - p0) * overall))
+            .collect();
         let residual = qn - placed[placed.len() - 1];
         let mut arc = vec![0.0];
         for w in path.windows(2) {
@@ -163,10 +191,13 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
             }
             (None, None) => rest.translation * overall,
         };
-        let child = primary[i];
-        let (d, stretch) = match child.and_then(|c| joint[c].map(|jc| (c, jc))) {
-            Some((c, jc)) => {
-                let dc = joint_c[c] - joint_c[i];
+        // What the segment points at: its child's joint, or the marker at its tip.
+        let aim = primary[i]
+            .and_then(|c| joint[c].map(|jc| (joint_c[c], jc)))
+            .or_else(|| tips[i].map(|k| (canonical[k], target[k])));
+        let (d, stretch) = match aim {
+            Some((cc, jc)) => {
+                let dc = cc - joint_c[i];
                 let dt = jc - j;
                 let turn = DQuat::from_rotation_arc(
                     (parent_delta * dc).normalize_or(DVec3::Z),

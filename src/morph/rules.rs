@@ -16,6 +16,10 @@ pub struct MorphRules {
     /// medial to the point of shoulder" scales with the animal.
     #[serde(default)]
     pub joints: BTreeMap<String, Vec<String>>,
+    /// Segments that end at a marker (the skull at the muzzle, the hooves at the toes): the
+    /// segment turns toward and stretches to that marker, as others do to their child.
+    #[serde(default)]
+    pub tips: BTreeMap<String, String>,
     /// Conformational scale rules.
     #[serde(default)]
     pub scale: Vec<ScaleRule>,

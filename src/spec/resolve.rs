@@ -935,6 +935,21 @@ impl Spec {
                 }
             }
         }
+        for (seg, id) in &self.morph.tips {
+            if !seg_names
+                .iter()
+                .any(|n| crate::morph::rules::matches(seg, n))
+            {
+                return Err(self.unknown(MO, seg, id, seg, "segment", seg_names.iter()));
+            }
+            if !marker_ok(id) {
+                return Err(SpecError::UnknownMarker {
+                    at: self.locate(MO, seg, id),
+                    id: id.clone(),
+                    hint: closest_name(id, ids.iter(), false),
+                });
+            }
+        }
         let tape_ids: Vec<String> = protocol::tape().iter().map(|t| t.id.clone()).collect();
         for r in &self.morph.scale {
             for id in &r.markers {

@@ -1,0 +1,36 @@
+//! Benchmarks of the component morph (§3): from 89 markers, and from a full tape sheet.
+//! Target: the component stage under 10 ms (the paper: about a second). Run:
+//! `cargo bench --bench morph`.
+
+use canter::synth::{Preset, SynthOptions, synth};
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::DVec3;
+
+fn morph(c: &mut Criterion) {
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb"))
+        .expect("artifact");
+    let canonical = canter::glb::read(&bytes).expect("load");
+    let s = synth(
+        &canonical,
+        &SynthOptions {
+            preset: Preset::Draft,
+            seed: 1,
+            noise: 0.001,
+            scale: 1.0,
+        },
+    );
+    let markers: Vec<Option<DVec3>> = s.markers.iter().map(|p| Some(*p)).collect();
+    let tape = canter::measure::tape(&s.truth);
+    let mut g = c.benchmark_group("morph");
+    g.sample_size(50);
+    g.bench_function("components_from_markers", |b| {
+        b.iter(|| canter::morph::from_markers(&canonical, &markers).expect("morph"))
+    });
+    g.bench_function("components_from_tape", |b| {
+        b.iter(|| canter::morph::from_tape(&canonical, &tape).expect("morph"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, morph);
+criterion_main!(benches);
