@@ -110,6 +110,7 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             tape,
             canonical: Some(path.clone()),
             out: a.out.join(name),
+            truth: None,
             json: false,
         };
         super::morph::run_morph(&args, out)?;

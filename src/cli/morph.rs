@@ -25,9 +25,66 @@ pub struct MorphArgs {
     /// Directory for morphed.glb and report.json.
     #[arg(long)]
     pub out: PathBuf,
+    /// A synthetic target's truth.glb: the report then compares the morphed joint centres
+    /// with the true ones.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// How far the morphed joint centres are from a synthetic target's true ones, after the
+/// best rigid fit (the two world frames may differ by one), in % of the true body length.
+#[derive(Serialize, Debug)]
+pub struct TruthComparison {
+    /// R.m.s. over all segments.
+    pub joint_rms_pct: f64,
+    /// R.m.s. over the segments whose joint has markers of its own (a joint rule).
+    pub ruled_joint_rms_pct: f64,
+    /// The worst segment and its error.
+    pub worst: (String, f64),
+}
+
+/// Compares joint centres of `got` with `truth` (same hierarchy).
+pub fn compare_joints(
+    got: &crate::model::Canonical,
+    truth: &crate::model::Canonical,
+) -> Option<TruthComparison> {
+    if got.segments.len() != truth.segments.len() {
+        return None;
+    }
+    let a: Vec<glam::DVec3> = got
+        .segments
+        .iter()
+        .map(|s| s.world_from_segment.translation)
+        .collect();
+    let b: Vec<glam::DVec3> = truth
+        .segments
+        .iter()
+        .map(|s| s.world_from_segment.translation)
+        .collect();
+    let f = crate::morph::fit::fit(&a, &b, false)?;
+    let rules = crate::morph::hierarchy::rule_markers(got);
+    let bl = truth.body_length().max(1e-9);
+    let (mut all, mut ruled, mut nr) = (0.0, 0.0, 0usize);
+    let mut worst = (String::new(), 0.0);
+    for (i, (p, q)) in a.iter().zip(&b).enumerate() {
+        let e = f.apply(*p).distance(*q);
+        all += e * e;
+        if rules[i].is_some() {
+            ruled += e * e;
+            nr += 1;
+        }
+        if e > worst.1 {
+            worst = (got.segments[i].name.clone(), e);
+        }
+    }
+    Some(TruthComparison {
+        joint_rms_pct: 100.0 * (all / a.len() as f64).sqrt() / bl,
+        ruled_joint_rms_pct: 100.0 * (ruled / nr.max(1) as f64).sqrt() / bl,
+        worst: (worst.0, 100.0 * worst.1 / bl),
+    })
 }
 
 /// `canter synth`.
@@ -115,6 +172,9 @@ pub struct Report {
     /// For tape input: per measurement.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub measurements: Vec<MeasurementRow>,
+    /// With `--truth`: the morphed joint centres against the true ones.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<TruthComparison>,
 }
 
 fn report(
@@ -179,6 +239,7 @@ fn report(
         rms_marker_error_m: rms,
         markers,
         measurements,
+        truth: None,
     }
 }
 
@@ -211,6 +272,9 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     } else {
         anyhow::bail!("give --markers FILE or --tape FILE");
     };
+    if let Some(t) = &a.truth {
+        rep.truth = compare_joints(&m.model, &paths::load_model(t)?);
+    }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     paths::write_atomic(&a.out.join("morphed.glb"), &crate::glb::write(&m.model)?)?;
@@ -239,6 +303,13 @@ pub fn print_summary(r: &Report, dir: &Path, out: &mut dyn Write) -> anyhow::Res
         100.0 * r.rms_marker_error_m / r.body_length_m.max(1e-9),
         r.estimated.len()
     )?;
+    if let Some(t) = &r.truth {
+        writeln!(
+            out,
+            "  joint centres vs truth: r.m.s. {:.2} % of body length ({:.2} % with markers of their own), worst {} {:.2} %",
+            t.joint_rms_pct, t.ruled_joint_rms_pct, t.worst.0, t.worst.1
+        )?;
+    }
     for m in &r.measurements {
         match (m.remeasured_m, m.difference_pct) {
             (Some(v), Some(d)) => writeln!(

@@ -5,7 +5,7 @@
 //! morphed child, and its bone is stretched to the new length.
 
 use super::fit::{Similarity, fit};
-use crate::model::{Canonical, Side};
+use crate::model::{Canonical, Segment, Side};
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
 /// The placed hierarchy: a rigid frame and a local bone scale per segment.
@@ -21,35 +21,36 @@ pub struct Placement {
     pub overall: f64,
 }
 
+/// The entry of a per-segment table of morph.toml for `seg` (by full or unprefixed name).
+fn entry<'a, T>(table: &'a std::collections::BTreeMap<String, T>, seg: &Segment) -> Option<&'a T> {
+    let bare = seg
+        .name
+        .strip_prefix("l_")
+        .or_else(|| seg.name.strip_prefix("r_"))
+        .unwrap_or(&seg.name);
+    table.get(&seg.name).or_else(|| table.get(bare))
+}
+
+/// The protocol index of marker `id` as seen from `seg`'s side: a right segment's rules are
+/// written with left ids and use the `r_` twins.
+fn side_marker(seg: &Segment, id: &str) -> Option<usize> {
+    let id = match seg.side {
+        Side::Right if id.starts_with("l_") => super::align::twin(id)?,
+        _ => id.to_string(),
+    };
+    super::align::index(&id)
+}
+
 /// The marker indices of each segment's joint rule (right side uses the `r_` twins).
 pub fn rule_markers(model: &Canonical) -> Vec<Option<Vec<usize>>> {
     model
         .segments
         .iter()
         .map(|s| {
-            let bare = s
-                .name
-                .strip_prefix("l_")
-                .or_else(|| s.name.strip_prefix("r_"))
-                .unwrap_or(&s.name);
-            let list = model
-                .morph
-                .joints
-                .get(&s.name)
-                .or_else(|| model.morph.joints.get(bare))?;
-            let ids: Option<Vec<usize>> = list
+            entry(&model.morph.joints, s)?
                 .iter()
-                .map(|id| {
-                    let id = match s.side {
-                        Side::Right => super::align::twin(id)
-                            .filter(|_| id.starts_with("l_"))
-                            .unwrap_or(id.clone()),
-                        _ => id.clone(),
-                    };
-                    super::align::index(&id)
-                })
-                .collect();
-            ids
+                .map(|id| side_marker(s, id))
+                .collect()
         })
         .collect()
 }
@@ -97,25 +98,7 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
     let tips: Vec<Option<usize>> = model
         .segments
         .iter()
-        .map(|s| {
-            let bare = s
-                .name
-                .strip_prefix("l_")
-                .or_else(|| s.name.strip_prefix("r_"))
-                .unwrap_or(&s.name);
-            let id = model
-                .morph
-                .tips
-                .get(&s.name)
-                .or_else(|| model.morph.tips.get(bare))?;
-            let id = match s.side {
-                Side::Right => super::align::twin(id)
-                    .filter(|_| id.starts_with("l_"))
-                    .unwrap_or(id.clone()),
-                _ => id.clone(),
-            };
-            super::align::index(&id)
-        })
+        .map(|s| side_marker(s, entry(&model.morph.tips, s)?))
         .collect();
     // 2. Chains between a ruled ancestor and a ruled descendant (§3.2).
     for d in 0..n {
