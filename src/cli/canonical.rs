@@ -17,26 +17,17 @@ pub fn run(cmd: CanonicalCommand, out: &mut dyn Write) -> anyhow::Result<()> {
 }
 
 fn markers(a: &MarkersArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let scale = match a.unit.as_str() {
-        "m" => 1.0,
-        "cm" => 100.0,
-        "mm" => 1000.0,
-        "in" => 1.0 / 0.0254,
-        other => anyhow::bail!("--unit: `{other}` is not a unit; expected mm, cm, m or in"),
-    };
+    let unit: crate::input::Unit = a.unit.parse().context("--unit")?;
     let path = a
         .model
         .clone()
         .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
     let model = paths::load_model(&path)?;
-    let mut csv = String::from("id,x,y,z,unit\n");
+    let mut set = crate::input::MarkerSet::new();
     for m in &model.markers {
-        let p = m.position * scale;
-        csv.push_str(&format!(
-            "{},{:.6},{:.6},{:.6},{}\n",
-            m.id, p.x, p.y, p.z, a.unit
-        ));
+        set.set(&m.id, Some(m.position))?;
     }
+    let csv = set.to_csv(unit);
     match &a.out {
         Some(file) => {
             paths::write_atomic(file, csv.as_bytes())?;
