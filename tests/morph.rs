@@ -162,8 +162,8 @@ fn a_vets_three_numbers_morph_and_more_measurements_do_better() {
         let (e30, _) = joint_errors(&all.model, &s.truth);
         assert!(e30 < e3, "{preset:?}: all measurements {e30} vs three {e3}");
         assert!(e30 < 0.015, "{preset:?}: {e30}");
-        // Linear measures re-measured on the morphed model (the target is 3 %;
-        // short segments such as the pastern are still worse, see docs/morph.md).
+        // Linear measures re-measured on the morphed model: within 4 % here; the target is
+        // 3 %, which four short distal lengths still miss (docs/morph.md).
         let re = canter::measure::tape(&all.model);
         for ((info, e), r) in canter::protocol::tape().iter().zip(&tape).zip(&re) {
             if info.kind == "girth" {
@@ -171,7 +171,7 @@ fn a_vets_three_numbers_morph_and_more_measurements_do_better() {
             }
             let (e, r) = (e.expect("entered"), r.expect("remeasured"));
             assert!(
-                (r - e).abs() / e < 0.1,
+                (r - e).abs() / e < 0.04,
                 "{preset:?} {}: {e} vs {r}",
                 info.id
             );

@@ -134,6 +134,31 @@ pub fn fit(src: &[DVec3], dst: &[DVec3], with_scale: bool) -> Option<Similarity>
     })
 }
 
+/// The affine map `p ↦ m·p + t` that best maps `src` onto `dst`, regularised toward
+/// `prior` (weight `lambda`, relative to the spread of `src`) so that few or nearly coplanar
+/// points fall back on the similarity instead of an ill-posed fit.
+pub fn affine_fit(src: &[DVec3], dst: &[DVec3], prior: &Similarity, lambda: f64) -> (DMat3, DVec3) {
+    let n = src.len().min(dst.len());
+    let cs = src[..n].iter().sum::<DVec3>() / n.max(1) as f64;
+    let cd = dst[..n].iter().sum::<DVec3>() / n.max(1) as f64;
+    // Centred least squares: m = (Σ b aᵀ + λ P)(Σ a aᵀ + λ I)⁻¹, P the prior's linear part.
+    let mut aa = DMat3::ZERO;
+    let mut ba = DMat3::ZERO;
+    for (a, b) in src[..n].iter().zip(&dst[..n]) {
+        let (a, b) = (*a - cs, *b - cd);
+        aa += DMat3::from_cols(a * a.x, a * a.y, a * a.z);
+        ba += DMat3::from_cols(b * a.x, b * a.y, b * a.z);
+    }
+    let w = lambda * (aa.x_axis.x + aa.y_axis.y + aa.z_axis.z).max(1e-18) / 3.0;
+    let prior_m = DMat3::from_quat(prior.rotation) * prior.scale;
+    let lhs = aa + DMat3::IDENTITY * w;
+    if lhs.determinant().abs() < 1e-30 {
+        return (prior_m, prior.translation);
+    }
+    let m = (ba + prior_m * w) * lhs.inverse();
+    (m, cd - m * cs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,6 +178,24 @@ mod tests {
                 prop_assert!((got.apply(*p) - *q).length() < 1e-8 * s.max(1.0));
             }
             prop_assert!((got.scale - s).abs() < 1e-8 * s);
+        }
+    }
+
+    #[test]
+    fn affine_fit_recovers_an_anisotropic_map() {
+        let pts = [
+            DVec3::new(0.1, 0.2, 0.3),
+            DVec3::new(1.0, -0.5, 0.2),
+            DVec3::new(-0.4, 0.9, 1.1),
+            DVec3::new(0.3, 0.3, -0.8),
+            DVec3::new(2.0, 0.1, 0.0),
+        ];
+        let m = DMat3::from_diagonal(DVec3::new(1.3, 0.9, 1.0));
+        let dst: Vec<DVec3> = pts.iter().map(|p| m * *p + DVec3::X).collect();
+        let prior = fit(&pts, &dst, true).expect("fit");
+        let (a, t) = affine_fit(&pts, &dst, &prior, 1e-9);
+        for (p, q) in pts.iter().zip(&dst) {
+            assert!((a * *p + t - *q).length() < 1e-6);
         }
     }
 

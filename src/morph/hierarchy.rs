@@ -8,6 +8,21 @@ use super::fit::{Similarity, fit};
 use crate::model::{Canonical, Segment, Side};
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
+/// Weight of the similarity prior in the joint rules' affine fits, relative to the spread of
+/// their markers: four well-spread markers decide, three or nearly coplanar ones do not make
+/// the fit ill-posed.
+const AFFINE_PRIOR: f64 = 0.05;
+
+/// The stretch along the segment's local `axis` that an affine fit of its markers shows,
+/// within a factor 0.7 to 1.4 of their similarity's scale `s`.
+fn axis_scale(affine: Option<&DMat3>, rest: &DAffine3, axis: DVec3, s: f64) -> f64 {
+    affine.map_or(s, |m| {
+        (*m * (rest.matrix3 * axis))
+            .length()
+            .clamp(0.7 * s, 1.4 * s)
+    })
+}
+
 /// The placed hierarchy: a rigid frame and a local bone scale per segment.
 #[derive(Clone, Debug)]
 pub struct Placement {
@@ -83,6 +98,7 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         .collect();
     let mut joint: Vec<Option<DVec3>> = vec![None; n];
     let mut rule_fit: Vec<Option<Similarity>> = vec![None; n];
+    let mut affine: Vec<Option<DMat3>> = vec![None; n];
     // 1. Joints with rules.
     for i in 0..n {
         if let Some(idx) = &rules[i] {
@@ -90,6 +106,7 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
             let d: Vec<DVec3> = idx.iter().map(|&k| target[k]).collect();
             if let Some(f) = fit(&s, &d, true) {
                 joint[i] = Some(f.apply(joint_c[i]));
+                affine[i] = Some(super::fit::affine_fit(&s, &d, &f, AFFINE_PRIOR).0);
                 rule_fit[i] = Some(f);
             }
         }
@@ -191,7 +208,13 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
                 (turn * parent_delta, stretch)
             }
             None => match rule_fit[i] {
-                Some(f) => (f.rotation, f.scale),
+                // Nothing to aim at: the rule's markers give the turn, and their affine fit
+                // the stretch along the segment (a pelvis grows in length less than in
+                // width on a broad, short animal).
+                Some(f) => (
+                    f.rotation,
+                    axis_scale(affine[i].as_ref(), &rest, DVec3::Z, f.scale),
+                ),
                 None => (parent_delta, overall),
             },
         };

@@ -97,20 +97,32 @@ pub fn from_markers(
     let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
     let world = align::world_frame(&canon, &full).ok_or(MorphError::Degenerate)?;
     let aligned: Vec<DVec3> = full.iter().map(|p| world.apply(*p)).collect();
-    let placement = hierarchy::place(canonical, &canon, &aligned);
+    let mut m = place_components(canonical, &canon, aligned)?;
+    m.world_from_input = world;
+    m.estimated = estimated;
+    Ok(m)
+}
+
+/// The component morph on a complete marker set already in the world frame.
+fn place_components(
+    canonical: &Canonical,
+    canon: &[DVec3],
+    aligned: Vec<DVec3>,
+) -> Result<ComponentMorph, MorphError> {
+    let placement = hierarchy::place(canonical, canon, &aligned);
     let dist = |pair: &[String; 2], pts: &[DVec3]| {
         let (a, b) = (align::index(&pair[0])?, align::index(&pair[1])?);
         Some(pts[a].distance(pts[b]))
     };
     let scales = components::rule_scales(canonical, placement.overall, &|pair| {
-        Some((dist(pair, &aligned)?, dist(pair, &canon)?))
+        Some((dist(pair, &aligned)?, dist(pair, canon)?))
     });
     let model = components::morphed_model(canonical, &placement, &scales);
     Ok(ComponentMorph {
         model,
-        world_from_input: world,
+        world_from_input: fit::Similarity::IDENTITY,
         markers: aligned,
-        estimated,
+        estimated: Vec::new(),
         scale: placement.overall,
         scales,
     })
@@ -128,8 +140,10 @@ pub fn from_tape(
             missing: vec!["withers_height (or croup_height, or body_length)".to_string()],
         }
     })?;
-    let all: Vec<Option<DVec3>> = markers.into_iter().map(Some).collect();
-    let mut m = from_markers(canonical, &all)?;
+    // The estimated markers are already in the world frame (heights are heights above the
+    // ground): no alignment, which would move them by the hooves' fit.
+    let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
+    let mut m = place_components(canonical, &canon, markers)?;
     m.estimated = crate::protocol::markers()
         .iter()
         .map(|k| k.id.clone())
