@@ -18,10 +18,7 @@ pub fn run(cmd: CanonicalCommand, out: &mut dyn Write) -> anyhow::Result<()> {
 
 fn markers(a: &MarkersArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let unit: crate::input::Unit = a.unit.parse().context("--unit")?;
-    let path = a
-        .model
-        .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let path = paths::canonical_model(a.model.as_deref());
     let model = paths::load_model(&path)?;
     let mut set = crate::input::MarkerSet::new();
     for m in &model.markers {
@@ -106,10 +103,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 }
 
 fn info(a: &InfoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let path = a
-        .model
-        .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let path = paths::canonical_model(a.model.as_deref());
     let model = paths::load_model(&path)?;
     let info = model.info();
     if a.json {

@@ -52,10 +52,7 @@ pub const RENDERS: &[(&str, View, &[Layer], &str)] = &[
 /// Runs the demo.
 pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
-    let path = a
-        .model
-        .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let path = paths::canonical_model(a.model.as_deref());
     let model = paths::load_model(&path)?;
     writeln!(
         out,

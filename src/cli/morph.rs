@@ -246,10 +246,7 @@ fn report(
 /// Runs `canter morph`.
 pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
-    let canonical_path = a
-        .canonical
-        .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let canonical_path = paths::canonical_model(a.canonical.as_deref());
     let canonical = paths::load_model(&canonical_path)?;
     let (m, mut rep) = if let Some(file) = &a.markers {
         let set = input::load_markers(file)?;
@@ -354,10 +351,7 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "--noise-mm must be zero or more, got {}",
         a.noise_mm
     );
-    let canonical_path = a
-        .canonical
-        .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+    let canonical_path = paths::canonical_model(a.canonical.as_deref());
     let canonical = paths::load_model(&canonical_path)?;
     let s = crate::synth::synth(
         &canonical,

@@ -14,6 +14,11 @@ pub fn bundled(rel: &str) -> PathBuf {
     if built.exists() { built } else { here }
 }
 
+/// The canonical model to load: `given`, else the bundled canonical/horse.glb.
+pub fn canonical_model(given: Option<&Path>) -> PathBuf {
+    given.map_or_else(|| bundled("canonical/horse.glb"), Path::to_path_buf)
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename,
 /// so a failure never leaves a half-written file or destroys the previous one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
