@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Version of the `extras.canter` layout; bumped when it changes incompatibly.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 
 /// Errors reading or writing a model file.
 #[derive(Debug, thiserror::Error)]
@@ -37,7 +37,9 @@ pub enum GlbError {
     #[error("the canter model in the file is malformed: {0}")]
     Meta(#[from] serde_json::Error),
     /// A format version this build does not know.
-    #[error("canter model format {found} is not supported (this build reads {FORMAT})")]
+    #[error(
+        "canter model format {found} is not supported (this build reads {FORMAT}); write it again with this build (canter canonical build, morph or synth)"
+    )]
     Version {
         /// The version found.
         found: u32,
@@ -76,8 +78,15 @@ struct Extras<'a> {
 }
 
 #[derive(Deserialize)]
-struct ExtrasIn {
-    canter: Option<Meta>,
+struct ExtrasIn<T> {
+    canter: Option<T>,
+}
+
+/// Just the version, read before the rest so that a file of another layout gets a version
+/// error rather than a decoding error about some field.
+#[derive(Deserialize)]
+struct Version {
+    format: u32,
 }
 
 struct Writer {
@@ -504,12 +513,17 @@ pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
     let blob = gltf.blob.as_deref().unwrap_or(&[]);
     let doc = &gltf.document;
     let raw = doc.as_json().extras.as_ref().ok_or(GlbError::NotCanter)?;
-    let meta = serde_json::from_str::<ExtrasIn>(raw.get())?
+    let version = serde_json::from_str::<ExtrasIn<Version>>(raw.get())?
         .canter
         .ok_or(GlbError::NotCanter)?;
-    if meta.format != FORMAT {
-        return Err(GlbError::Version { found: meta.format });
+    if version.format != FORMAT {
+        return Err(GlbError::Version {
+            found: version.format,
+        });
     }
+    let meta = serde_json::from_str::<ExtrasIn<Meta>>(raw.get())?
+        .canter
+        .ok_or(GlbError::NotCanter)?;
     let (mesh, zone) = match meta.skin_mesh {
         Some(index) => {
             let (mesh, extra) = read_mesh(doc, blob, index)?;
@@ -597,4 +611,28 @@ fn check(m: &Canonical) -> Result<(), GlbError> {
         return bad("a skin zone");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: a model file of an older layout failed with "unknown field" instead of
+    /// saying which format it is.
+    #[test]
+    fn another_format_is_refused_by_its_version() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
+        let mut bytes = std::fs::read(path).expect("artifact");
+        let key = format!("\"format\":{FORMAT}");
+        let at = bytes
+            .windows(key.len())
+            .position(|w| w == key.as_bytes())
+            .expect("format key");
+        let last = at + key.len() - 1;
+        bytes[last] = if bytes[last] == b'1' { b'7' } else { b'1' };
+        match read(&bytes) {
+            Err(GlbError::Version { found }) => assert_ne!(found, FORMAT),
+            other => panic!("expected a version error, got {other:?}"),
+        }
+    }
 }

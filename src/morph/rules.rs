@@ -35,8 +35,6 @@ pub struct ScaleRule {
     pub name: String,
     /// The two markers whose distance is the dimension (marker input).
     pub markers: [String; 2],
-    /// The tape measurement of the same dimension (tape input), if the protocol has one.
-    pub tape: Option<String>,
     /// The direction scaled, world frame of the rest pose (e.g. [1, 0, 0] for width).
     pub axis: [f64; 3],
     /// Segments whose bones are scaled: names, or prefixes ending in `*` (`rib*`).

@@ -950,7 +950,6 @@ impl Spec {
                 });
             }
         }
-        let tape_ids: Vec<String> = protocol::tape().iter().map(|t| t.id.clone()).collect();
         for r in &self.morph.scale {
             for id in &r.markers {
                 if !marker_ok(id) {
@@ -960,16 +959,6 @@ impl Spec {
                         hint: closest_name(id, ids.iter(), false),
                     });
                 }
-            }
-            if let Some(t) = r.tape.as_ref().filter(|t| !tape_ids.contains(t)) {
-                return Err(invalid(
-                    "tape",
-                    t,
-                    format!(
-                        "`{t}` is not in the tape protocol{}",
-                        closest_name(t, tape_ids.iter(), false)
-                    ),
-                ));
             }
             let any = |pats: &[String], names: &mut dyn Iterator<Item = &String>| {
                 let names: Vec<&String> = names.collect();
