@@ -10,6 +10,16 @@ use glam::{DVec2, DVec3};
 /// Every tape measurement of `model`, metres, in protocol order; `None` where it cannot be
 /// taken (a girth on a model without skin).
 pub fn tape(model: &Canonical) -> Vec<Option<f64>> {
+    measure(model, true)
+}
+
+/// The heights, lengths and widths of [`tape`], without the girths (which cut the skin and
+/// cost milliseconds): `None` for girths.
+pub fn linear(model: &Canonical) -> Vec<Option<f64>> {
+    measure(model, false)
+}
+
+fn measure(model: &Canonical, girths: bool) -> Vec<Option<f64>> {
     let pos = |id: &str| model.marker(id).map(|m| m.position);
     protocol::tape()
         .iter()
@@ -19,7 +29,7 @@ pub fn tape(model: &Canonical) -> Vec<Option<f64>> {
                 ("height", [a]) => Some(a.y),
                 ("height", [a, b]) => Some(a.y - b.y),
                 ("length" | "width", [a, b]) => Some(a.distance(*b)),
-                ("girth", _) => girth(model, &t.id),
+                ("girth", _) if girths => girth(model, &t.id),
                 _ => None,
             }
         })

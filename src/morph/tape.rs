@@ -42,7 +42,8 @@ fn profile(knots: &mut Vec<(f64, f64)>) -> impl Fn(f64) -> f64 + '_ {
 /// overall scale was set. `None` when no size measurement (withers height, croup height or
 /// body length) is given.
 pub fn estimate_markers(canonical: &Canonical, tape: &Tape) -> Option<Vec<DVec3>> {
-    let canon = crate::measure::tape(canonical);
+    // Only the heart girth of the canonical is used among the girths.
+    let canon = crate::measure::linear(canonical);
     let c = |id: &str| value(&canon, id);
     let t = |id: &str| value(tape, id);
     let ratio = |id: &str| Some(t(id)? / c(id)?);
@@ -182,7 +183,7 @@ pub fn estimate_markers(canonical: &Canonical, tape: &Tape) -> Option<Vec<DVec3>
         )
     });
     let girth = t("heart_girth")
-        .zip(c("heart_girth"))
+        .zip(crate::measure::girth(canonical, "heart_girth"))
         .map(|(a, b)| a / (b * scale));
     let (zs, zc) = (
         get(&m, "l_point_of_shoulder")?.z,
