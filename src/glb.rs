@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Version of the `extras.canter` layout; bumped when it changes incompatibly.
-pub const FORMAT: u32 = 2;
+pub const FORMAT: u32 = 3;
 
 /// Errors reading or writing a model file.
 #[derive(Debug, thiserror::Error)]
@@ -594,6 +594,7 @@ fn check(m: &Canonical) -> Result<(), GlbError> {
     let anchor_ok = |a: &crate::model::Anchor| match a {
         crate::model::Anchor::Bone { segment, .. } => *segment < ns,
         crate::model::Anchor::Muscle { muscle, .. } => *muscle < m.muscles.len(),
+        crate::model::Anchor::Tissue { tissue, .. } => *tissue < m.tissues.len(),
     };
     // Vertex indices refer to the skin; a model without one (components only) keeps the
     // canonical's indices for the skin morph.

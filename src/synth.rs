@@ -320,6 +320,10 @@ pub fn warp_model(c: &Canonical, prop: &Proportions) -> Canonical {
     let reattach = |a: &Anchor, p: DVec3| match *a {
         Anchor::Bone { segment, .. } => Anchor::on_bone(segment, &frames[segment], p),
         Anchor::Muscle { muscle, .. } => Anchor::on_muscle(muscle, &shapes[muscle], p),
+        Anchor::Tissue { tissue, .. } => {
+            let t = &out.tissues[tissue];
+            Anchor::on_tissue(tissue, t, &frames[t.segment], p)
+        }
     };
     for f in &mut out.features {
         f.anchor = reattach(&f.anchor, out.skin.mesh.positions[f.vertex as usize]);

@@ -80,7 +80,7 @@ fn the_model_loads_with_every_layer_consistent() {
     let shapes: Vec<_> = m.muscles.iter().map(|mu| mu.shape(&rest)).collect();
     let mut worst: f64 = 0.0;
     for f in &m.features {
-        let p = f.anchor.position(&rest, &shapes);
+        let p = f.anchor.position(&rest, &shapes, &m.tissues);
         worst = worst.max(p.distance(m.skin.mesh.positions[f.vertex as usize]));
     }
     assert!(worst < 1e-4, "feature anchors off by {worst} m");

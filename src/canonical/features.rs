@@ -141,14 +141,12 @@ pub fn find(c: &Components, skin: &TriMesh, skin_bvh: &Bvh, p: &FeatureParams) -
             shoot(*q, *n, p.muscle_depth, &|x| Anchor::on_muscle(i, s, x));
         }
     }
-    for t in tissues {
+    for (ti, t) in tissues.iter().enumerate() {
         let w = world[t.segment];
         let m = t.mesh(&w, 24, 12);
         let normals = m.vertex_normals();
         for (q, n) in m.positions.iter().zip(&normals) {
-            shoot(*q, *n, p.tissue_depth, &|x| {
-                Anchor::on_bone(t.segment, &w, x)
-            });
+            shoot(*q, *n, p.tissue_depth, &|x| Anchor::on_tissue(ti, t, &w, x));
         }
     }
     // Thin to the spacing with a hash grid.

@@ -2,7 +2,7 @@
 //! component's local space, so that it follows the component when it moves or, for a
 //! muscle, deforms.
 
-use super::MuscleShape;
+use super::{MuscleShape, Tissue};
 use glam::{DAffine3, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -32,13 +32,30 @@ pub enum Anchor {
         /// Rest residual in the slice frame (tangent, u, v), metres.
         residual: DVec3,
     },
+    /// In a tissue ellipsoid's normalised frame (its radii are 1), so the point follows
+    /// the ellipsoid when a conformational scale changes its radii (§3.4).
+    Tissue {
+        /// Index of the tissue.
+        tissue: usize,
+        /// Position in the ellipsoid's axes divided by its radii.
+        unit: DVec3,
+    },
 }
 
 impl Anchor {
-    /// Where the anchored point is, given each segment's world transform and each muscle's
-    /// shape in the same pose.
-    pub fn position(&self, world: &[DAffine3], muscles: &[MuscleShape]) -> DVec3 {
+    /// Where the anchored point is, given each segment's world transform, each muscle's
+    /// shape in the same pose, and the tissues.
+    pub fn position(
+        &self,
+        world: &[DAffine3],
+        muscles: &[MuscleShape],
+        tissues: &[Tissue],
+    ) -> DVec3 {
         match *self {
+            Anchor::Tissue { tissue, unit } => {
+                let t = &tissues[tissue];
+                world[t.segment].transform_point3(t.center + t.rotation * (unit * t.radii))
+            }
             Anchor::Bone { segment, local } => world[segment].transform_point3(local),
             Anchor::Muscle {
                 muscle,
@@ -68,6 +85,20 @@ impl Anchor {
             angle,
             offset,
             residual: DVec3::new(d.dot(t), d.dot(u), d.dot(v)),
+        }
+    }
+
+    /// Anchors `p` to tissue `index` (`tissue`, its segment at `world_from_segment`).
+    pub fn on_tissue(
+        index: usize,
+        tissue: &Tissue,
+        world_from_segment: &DAffine3,
+        p: DVec3,
+    ) -> Anchor {
+        let local = world_from_segment.inverse().transform_point3(p);
+        Anchor::Tissue {
+            tissue: index,
+            unit: (tissue.rotation.inverse() * (local - tissue.center)) / tissue.radii,
         }
     }
 

@@ -10,7 +10,7 @@ use crate::model::{Anchor, Canonical, Marker, MuscleSlice, SkinMesh};
 use glam::{DAffine3, DMat3, DVec3};
 
 /// One conformational scale value as applied.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AppliedScale {
     /// The rule's name.
     pub name: String,
@@ -151,7 +151,9 @@ pub fn morphed_model(
     let shapes: Vec<_> = out.muscles.iter().map(|m| m.shape(&frames)).collect();
     // A bone anchor is fixed in its segment's (scaled) frame; a muscle anchor's parameters
     // are relative to the slices, but its offset and residual are lengths: they scale too.
+    // A tissue anchor is relative to its ellipsoid's radii: it follows them as it is.
     let follow = |a: &Anchor| match *a {
+        Anchor::Tissue { .. } => *a,
         Anchor::Bone { segment, local } => Anchor::Bone {
             segment,
             local: scales[segment] * local,
@@ -179,7 +181,7 @@ pub fn morphed_model(
         .map(|m| {
             let anchor = follow(&m.anchor);
             Marker {
-                position: anchor.position(&frames, &shapes),
+                position: anchor.position(&frames, &shapes, &out.tissues),
                 anchor,
                 ..m.clone()
             }
