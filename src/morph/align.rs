@@ -33,9 +33,14 @@ pub fn twin(id: &str) -> Option<String> {
         .or_else(|| id.strip_prefix("r_").map(|l| format!("l_{l}")))
 }
 
-/// Fills the missing markers: from the mirror image of the twin (across the median plane
-/// of the canonical, carried by the global similarity), else from a similarity fitted to
-/// the nearest measured markers. Returns the full set and the ids estimated.
+/// How near (canonical metres) four measured markers must be for a missing marker to be
+/// estimated from them rather than from its twin.
+const LOCAL_REACH: f64 = 0.3;
+
+/// Fills the missing markers: from a similarity fitted to the nearest measured markers
+/// when four are within [`LOCAL_REACH`], else from the mirror image of the twin (across the
+/// median plane of the canonical, carried by the global similarity), else from the
+/// nearest measured markers however far. Returns the full set and the ids estimated.
 pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Vec<String>)> {
     let ids = crate::protocol::markers();
     let taken: Vec<usize> = (0..ids.len()).filter(|&i| target[i].is_some()).collect();
@@ -50,6 +55,23 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
             continue;
         }
         estimated.push(info.id.clone());
+        // Nearby markers first: a local similarity fit carries the limb's own posture and
+        // size (the twin, mirrored, would not: a leg can stand ahead of its pair).
+        let mut near: Vec<usize> = taken.clone();
+        near.sort_by(|&a, &b| {
+            canonical[a]
+                .distance(canonical[i])
+                .total_cmp(&canonical[b].distance(canonical[i]))
+        });
+        near.truncate(6);
+        if near.len() >= 4 && canonical[near[3]].distance(canonical[i]) < LOCAL_REACH {
+            let s: Vec<DVec3> = near.iter().map(|&k| canonical[k]).collect();
+            let d: Vec<DVec3> = near.iter().filter_map(|&k| target[k]).collect();
+            if let Some(f) = fit(&s, &d, true) {
+                out.push(f.apply(canonical[i]));
+                continue;
+            }
+        }
         // The twin's position, mirrored in the canonical frame.
         let from_twin = twin(&info.id)
             .and_then(|t| index(&t))
