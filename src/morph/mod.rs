@@ -9,6 +9,7 @@ pub use rules::{MorphRules, ScaleRule};
 pub mod align;
 pub mod components;
 pub mod hierarchy;
+pub mod skin;
 pub mod tape;
 
 pub use components::AppliedScale;
@@ -101,6 +102,37 @@ pub fn from_markers(
     m.world_from_input = world;
     m.estimated = estimated;
     Ok(m)
+}
+
+/// Morphs to markers already in the world frame (`None` where not taken): missing ones are
+/// estimated, and no alignment is done. The leave-one-out report uses it to keep one
+/// frame for every morph.
+pub fn from_aligned(
+    canonical: &Canonical,
+    target: &[Option<DVec3>],
+) -> Result<ComponentMorph, MorphError> {
+    let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
+    if target.len() != canon.len() {
+        return Err(MorphError::Degenerate);
+    }
+    let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
+    let mut m = place_components(canonical, &canon, full)?;
+    m.estimated = estimated;
+    Ok(m)
+}
+
+/// Morphs the skin of `m` (a component morph of `canonical`) with the zone interpolants
+/// `rbf` (§4): the model gets the morphed skin, and its marker vertices their places on it.
+pub fn morph_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph) -> Result<(), skin::SkinError> {
+    let targets = skin::Targets::of(&m.model, &m.markers);
+    let positions = rbf.morph(&targets)?;
+    for k in &mut m.model.markers {
+        if let Some(p) = positions.get(k.vertex as usize) {
+            k.position = *p;
+        }
+    }
+    m.model.skin = skin::skin_mesh(rbf.canonical_skin(), positions);
+    Ok(())
 }
 
 /// The component morph on a complete marker set already in the world frame.

@@ -1,0 +1,362 @@
+//! The skin morph (§4): the feature vertices follow their anchors on the morphed
+//! components; one radial basis interpolant per geodesic zone, fitted on the feature
+//! points of the zone and its neighbours, carries every other vertex of the zone.
+//!
+//! The interpolants work in the canonical's rest space: f(v) is the displacement of the
+//! skin point that rests at v. Their systems depend only on the canonical (the centres are
+//! rest positions), so [`SkinRbf`] factorises each zone once and every morph after that,
+//! the leave-one-out report's included, costs a back-substitution and an evaluation.
+
+use crate::model::{Canonical, SkinMesh};
+use crate::rbf::{Kernel, RbfError, RbfSystem};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// How the skin is interpolated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SkinOptions {
+    /// The radial function and its shape (metres, in the canonical's space).
+    pub kernel: Kernel,
+    /// Whether each interpolant has the affine part L of §4 equation 1.
+    pub affine: bool,
+    /// Whether the marker vertices join the feature points, pinned to the measured
+    /// markers (§5.1: better when the markers are accurate, worse when one is off).
+    pub include_markers: bool,
+}
+
+/// The paper's shape: s = 50 for a horse 300 units long (§4), as a fraction of body length.
+pub const PAPER_SHAPE: f64 = 50.0 / 300.0;
+
+impl SkinOptions {
+    /// The paper's choice for `canonical`: soliton kernel, s = body length / 6, affine
+    /// part, markers not in the feature set.
+    pub fn paper(canonical: &Canonical) -> SkinOptions {
+        SkinOptions {
+            kernel: Kernel::Soliton(PAPER_SHAPE * canonical.body_length()),
+            affine: true,
+            include_markers: false,
+        }
+    }
+}
+
+/// Why the skin cannot be morphed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SkinError {
+    /// The canonical has no skin to morph.
+    #[error("the canonical model has no skin")]
+    NoSkin,
+    /// A zone's interpolant cannot be built.
+    #[error("zone {zone}: {source}")]
+    Zone {
+        /// The zone's name.
+        zone: String,
+        /// What went wrong.
+        source: RbfError,
+    },
+    /// The morphed model does not match the canonical (other features or markers).
+    #[error("the morphed model does not match the canonical ({0})")]
+    Mismatch(&'static str),
+}
+
+/// A point that drives the interpolation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Centre {
+    /// Feature vertex `i` of the canonical (follows its anchor).
+    Feature(usize),
+    /// Marker `i` of the protocol (pinned to the measured point).
+    Marker(usize),
+}
+
+/// One geodesic zone's interpolant (§4): its centres, their factorised system, and the
+/// skin vertices it evaluates.
+#[derive(Debug)]
+pub struct ZoneRbf {
+    /// Zone index.
+    pub zone: usize,
+    /// The centres: this zone's and its neighbours' feature points (and markers).
+    pub centres: Vec<Centre>,
+    /// The skin vertices of this zone.
+    pub vertices: Vec<u32>,
+    system: RbfSystem,
+}
+
+/// Every zone's factorised interpolant for one canonical and one set of options.
+#[derive(Debug)]
+pub struct SkinRbf {
+    /// The options the systems were built with.
+    pub options: SkinOptions,
+    /// One per zone, in zone order.
+    pub zones: Vec<ZoneRbf>,
+    /// The canonical's skin (rest positions, topology, zones).
+    skin: SkinMesh,
+    /// Rest positions of the canonical's skin.
+    rest: Vec<DVec3>,
+    /// Rest position of each feature vertex and each marker vertex.
+    feature_rest: Vec<DVec3>,
+    marker_rest: Vec<DVec3>,
+    /// Zone of each marker vertex.
+    marker_zone: Vec<usize>,
+}
+
+/// Where each centre goes in a morph: feature points to their anchors on the morphed
+/// components, markers (when included) to the measured points.
+#[derive(Clone, Debug)]
+pub struct Targets {
+    /// One per canonical feature vertex.
+    pub features: Vec<DVec3>,
+    /// One per protocol marker (world frame).
+    pub markers: Vec<DVec3>,
+}
+
+impl Targets {
+    /// The targets of `morphed` (a component morph of the canonical) with `markers` the
+    /// measured markers in the world frame.
+    pub fn of(morphed: &Canonical, markers: &[DVec3]) -> Targets {
+        let frames = morphed.rest_transforms();
+        let shapes: Vec<_> = morphed.muscles.iter().map(|m| m.shape(&frames)).collect();
+        Targets {
+            features: morphed
+                .features
+                .par_iter()
+                .map(|f| f.anchor.position(&frames, &shapes, &morphed.tissues))
+                .collect(),
+            markers: markers.to_vec(),
+        }
+    }
+}
+
+impl SkinRbf {
+    /// Builds and factorises every zone's interpolant of `canonical` (zones in parallel).
+    pub fn new(canonical: &Canonical, options: SkinOptions) -> Result<SkinRbf, SkinError> {
+        let skin = &canonical.skin;
+        if skin.mesh.positions.is_empty() {
+            return Err(SkinError::NoSkin);
+        }
+        let nz = canonical.zones.len();
+        let zone_of = |v: u32| skin.zone.get(v as usize).map_or(0, |z| *z as usize);
+        let mut by_zone: Vec<Vec<Centre>> = vec![Vec::new(); nz];
+        let mut taken = vec![false; skin.mesh.positions.len()];
+        for (i, f) in canonical.features.iter().enumerate() {
+            if let Some(b) = by_zone.get_mut(zone_of(f.vertex)) {
+                b.push(Centre::Feature(i));
+                taken[f.vertex as usize] = true;
+            }
+        }
+        if options.include_markers {
+            for (i, m) in canonical.markers.iter().enumerate() {
+                // A marker on a feature vertex replaces it: one vertex, one target.
+                if taken[m.vertex as usize] {
+                    for b in by_zone.iter_mut() {
+                        b.retain(|c| match c {
+                            Centre::Feature(f) => canonical.features[*f].vertex != m.vertex,
+                            Centre::Marker(_) => true,
+                        });
+                    }
+                }
+                if let Some(b) = by_zone.get_mut(zone_of(m.vertex)) {
+                    b.push(Centre::Marker(i));
+                }
+            }
+        }
+        let mut vertices: Vec<Vec<u32>> = vec![Vec::new(); nz];
+        for v in 0..skin.mesh.positions.len() as u32 {
+            if let Some(z) = vertices.get_mut(zone_of(v)) {
+                z.push(v);
+            }
+        }
+        let rest = skin.mesh.positions.clone();
+        let feature_rest: Vec<DVec3> = canonical
+            .features
+            .iter()
+            .map(|f| rest[f.vertex as usize])
+            .collect();
+        let marker_rest: Vec<DVec3> = canonical
+            .markers
+            .iter()
+            .map(|m| rest[m.vertex as usize])
+            .collect();
+        let position = |c: &Centre| match *c {
+            Centre::Feature(i) => feature_rest[i],
+            Centre::Marker(i) => marker_rest[i],
+        };
+        let zones: Vec<ZoneRbf> = (0..nz)
+            .into_par_iter()
+            .map(|z| {
+                let mut centres = by_zone[z].clone();
+                for &n in &canonical.zones[z].neighbours {
+                    if n != z {
+                        centres.extend(by_zone.get(n).into_iter().flatten().copied());
+                    }
+                }
+                let pts: Vec<DVec3> = centres.iter().map(position).collect();
+                let system =
+                    RbfSystem::new(&pts, options.kernel, options.affine).map_err(|source| {
+                        SkinError::Zone {
+                            zone: canonical.zones[z].name.clone(),
+                            source,
+                        }
+                    })?;
+                Ok(ZoneRbf {
+                    zone: z,
+                    centres,
+                    vertices: vertices[z].clone(),
+                    system,
+                })
+            })
+            .collect::<Result<_, SkinError>>()?;
+        Ok(SkinRbf {
+            options,
+            zones,
+            skin: skin.clone(),
+            rest,
+            feature_rest,
+            marker_rest,
+            marker_zone: canonical
+                .markers
+                .iter()
+                .map(|m| zone_of(m.vertex))
+                .collect(),
+        })
+    }
+
+    /// The canonical skin the interpolants were built on.
+    pub fn canonical_skin(&self) -> &SkinMesh {
+        &self.skin
+    }
+
+    fn displacement(&self, c: &Centre, t: &Targets) -> DVec3 {
+        match *c {
+            Centre::Feature(i) => t.features[i] - self.feature_rest[i],
+            Centre::Marker(i) => t.markers[i] - self.marker_rest[i],
+        }
+    }
+
+    fn check(&self, t: &Targets) -> Result<(), SkinError> {
+        if t.features.len() != self.feature_rest.len() {
+            return Err(SkinError::Mismatch("feature vertices"));
+        }
+        if t.markers.len() != self.marker_rest.len() {
+            return Err(SkinError::Mismatch("markers"));
+        }
+        Ok(())
+    }
+
+    fn solve(&self, z: &ZoneRbf, t: &Targets) -> Result<crate::rbf::Rbf, SkinError> {
+        let values: Vec<DVec3> = z.centres.iter().map(|c| self.displacement(c, t)).collect();
+        z.system.solve(&values).map_err(|source| SkinError::Zone {
+            zone: format!("{}", z.zone),
+            source,
+        })
+    }
+
+    /// The morphed skin's vertex positions, in the canonical's vertex order.
+    pub fn morph(&self, t: &Targets) -> Result<Vec<DVec3>, SkinError> {
+        self.check(t)?;
+        let mut out = self.rest.clone();
+        let parts: Vec<(usize, Vec<DVec3>)> = self
+            .zones
+            .iter()
+            .map(|z| {
+                let rbf = self.solve(z, t)?;
+                let pts: Vec<DVec3> = z.vertices.iter().map(|&v| self.rest[v as usize]).collect();
+                Ok((z.zone, rbf.evaluate(&pts)))
+            })
+            .collect::<Result<_, SkinError>>()?;
+        for (z, d) in parts {
+            for (&v, d) in self.zones[z].vertices.iter().zip(d) {
+                out[v as usize] += d;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Where marker vertex `i` goes (its zone's interpolant at that one vertex).
+    pub fn marker(&self, i: usize, t: &Targets) -> Result<DVec3, SkinError> {
+        self.check(t)?;
+        let z = self
+            .marker_zone
+            .get(i)
+            .and_then(|z| self.zones.get(*z))
+            .ok_or(SkinError::Mismatch("markers"))?;
+        let p = self.marker_rest[i];
+        Ok(p + self.solve(z, t)?.at(p))
+    }
+}
+
+/// The morphed skin: `canonical`'s topology and zones with `positions`.
+pub fn skin_mesh(canonical: &SkinMesh, positions: Vec<DVec3>) -> SkinMesh {
+    SkinMesh {
+        mesh: crate::geometry::TriMesh::new(positions, canonical.mesh.triangles.clone()),
+        zone: canonical.zone.clone(),
+    }
+}
+
+/// How smooth a morphed skin is across zone boundaries (§4: "one does not see
+/// discontinuities"): for every edge, how much the angle between its two faces' normals
+/// changed from the rest skin, in degrees, split into edges between two zones and edges
+/// inside one.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SeamStats {
+    /// Edges whose two vertices are in different zones.
+    pub boundary_edges: usize,
+    /// Median change of the dihedral angle there, degrees.
+    pub boundary_median_deg: f64,
+    /// 99th percentile there, degrees.
+    pub boundary_p99_deg: f64,
+    /// Edges inside a zone.
+    pub interior_edges: usize,
+    /// Median change inside zones, degrees.
+    pub interior_median_deg: f64,
+    /// 99th percentile inside zones, degrees.
+    pub interior_p99_deg: f64,
+}
+
+/// [`SeamStats`] of `morphed` positions on the canonical `rest` skin.
+pub fn seam_stats(rest: &SkinMesh, morphed: &[DVec3]) -> SeamStats {
+    use std::collections::HashMap;
+    let tris = &rest.mesh.triangles;
+    let normal = |p: &[DVec3], t: &[u32; 3]| {
+        let [a, b, c] = t.map(|i| p[i as usize]);
+        (b - a).cross(c - a).normalize_or_zero()
+    };
+    let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (k, t) in tris.iter().enumerate() {
+        for e in 0..3 {
+            let (a, b) = (t[e], t[(e + 1) % 3]);
+            edges.entry((a.min(b), a.max(b))).or_default().push(k);
+        }
+    }
+    let (mut inside, mut across) = (Vec::new(), Vec::new());
+    for ((a, b), f) in edges {
+        let [f0, f1] = f[..] else { continue };
+        let angle = |p: &[DVec3]| {
+            normal(p, &tris[f0])
+                .dot(normal(p, &tris[f1]))
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        let d = (angle(morphed) - angle(&rest.mesh.positions))
+            .abs()
+            .to_degrees();
+        if rest.zone.get(a as usize) == rest.zone.get(b as usize) {
+            inside.push(d);
+        } else {
+            across.push(d);
+        }
+    }
+    let pct = |v: &mut Vec<f64>, q: f64| {
+        v.sort_by(f64::total_cmp);
+        v.get(((v.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    SeamStats {
+        boundary_edges: across.len(),
+        boundary_median_deg: pct(&mut across, 0.5),
+        boundary_p99_deg: pct(&mut across, 0.99),
+        interior_edges: inside.len(),
+        interior_median_deg: pct(&mut inside, 0.5),
+        interior_p99_deg: pct(&mut inside, 0.99),
+    }
+}
