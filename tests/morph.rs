@@ -294,7 +294,17 @@ fn synth_and_morph_commands_write_a_model_and_a_report() {
 
     let o = canter(d, &["morph", "--tape", "target/tape.csv", "--out", "t"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("heart_girth"), "{}", stdout(&o));
+    // The whole table is in report.txt and `canter report`; girths re-measured on the skin.
+    let o = canter(d, &["report", "t"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = stdout(&o)
+        .lines()
+        .find(|l| l.contains("heart_girth"))
+        .map(str::to_string)
+        .expect("heart_girth row");
+    assert!(!line.contains(" - "), "girth not re-measured: {line}");
+    let txt = std::fs::read_to_string(d.join("t/report.txt")).expect("report.txt");
+    assert_eq!(txt, stdout(&o));
     // A sheet with no size measurement cannot be morphed, and says what it needs.
     std::fs::write(d.join("thin.csv"), "id,value,unit\nhead_width,20,cm\n").expect("write");
     let o = canter(d, &["morph", "--tape", "thin.csv", "--out", "x"]);

@@ -9,3 +9,4 @@ mod digitizer;
 mod gltf_validator;
 mod input;
 mod morph;
+mod skin;

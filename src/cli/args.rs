@@ -35,8 +35,12 @@ pub enum Command {
     Markers(super::protocols::ProtocolArgs),
     /// Print the tape protocol: the 30 stick, tape and caliper measurements.
     Measurements(super::protocols::ProtocolArgs),
-    /// Morph the canonical's components to a target given by markers or tape (§3).
+    /// Morph the canonical to a target given by markers or tape: components (§3), then the
+    /// skin (§4), with the fit report (§5.1).
     Morph(super::morph::MorphArgs),
+    /// Print the fit report of a morph: markers sorted by leave-one-out residual, flagged
+    /// first, and the tape measurements.
+    Report(super::morph::ReportArgs),
     /// Make a synthetic target horse: markers, tape sheet and the true model.
     Synth(super::morph::SynthArgs),
 }

@@ -102,16 +102,36 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             Some(paths::bundled("protocols/examples/pony-tape.csv")),
         ),
     ] {
-        let args = super::morph::MorphArgs {
-            markers,
-            tape,
-            canonical: Some(path.clone()),
-            out: a.out.join(name),
-            truth: None,
-            json: false,
-        };
+        let mut args = super::morph::MorphArgs::new(markers, tape, a.out.join(name));
+        args.canonical = Some(path.clone());
         super::morph::run_morph(&args, out)?;
+        // The report's text form: the table's head (all of it is in report.txt).
+        let text = std::fs::read_to_string(a.out.join(name).join("report.txt"))?;
+        let table: Vec<&str> = text.lines().skip_while(|l| !l.is_empty()).skip(1).collect();
+        for line in table.iter().take(8) {
+            writeln!(out, "{line}")?;
+        }
+        if table.len() > 8 {
+            writeln!(out, "  ... {} more rows in report.txt", table.len() - 8)?;
+        }
         let morphed = paths::load_model(&a.out.join(name).join("morphed.glb"))?;
+        // The skin morph (§4): the canonical and the morphed skin side by side.
+        let skin = |m: &crate::model::Canonical, caption: String| {
+            let opts = RenderOptions {
+                view: View::Side,
+                caption: Some(caption),
+                ..Default::default()
+            };
+            crate::render::render(
+                &crate::scene::scene(m, &[Layer::Skin, Layer::Markers]),
+                &opts,
+            )
+        };
+        let pair = skin(&model, "canonical".to_string())
+            .beside(&skin(&morphed, format!("morphed skin: {name}")));
+        let file = a.out.join(name).join("skin-vs-canonical.png");
+        paths::write_atomic(&file, &pair.to_png()?)?;
+        writeln!(out, "wrote {}", file.display())?;
         let opts = RenderOptions {
             view: View::Side,
             caption: Some(format!("morphed components: {name}")),

@@ -26,6 +26,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         Command::Markers(a) => protocols::run_markers(&a, out),
         Command::Measurements(a) => protocols::run_measurements(&a, out),
         Command::Morph(a) => morph::run_morph(&a, out),
+        Command::Report(a) => morph::run_report(&a, out),
         Command::Synth(a) => morph::run_synth(&a, out),
     }
 }

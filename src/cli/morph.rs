@@ -3,9 +3,12 @@
 
 use super::paths;
 use crate::input::{self, Unit};
+use crate::model::Canonical;
+use crate::morph::skin::{SkinOptions, SkinRbf};
 use crate::morph::{self, ComponentMorph};
+use crate::rbf::Kernel;
+use crate::report::{self, Flagging, MorphReport, SkinSettings, Timings, TruthComparison};
 use anyhow::Context;
-use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -32,38 +35,77 @@ pub struct MorphArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Skin interpolation kernel: soliton, multiquadric, inverse-multiquadric or gaussian
+    /// (docs/skin-morph.md says when to use which).
+    #[arg(long, default_value = "soliton")]
+    pub kernel: String,
+    /// Kernel shape s in the paper's units: the horse is 300 long, and s = 50 is the
+    /// paper's choice (§4).
+    #[arg(long, default_value_t = 50.0)]
+    pub rbf_shape: f64,
+    /// Interpolate without the affine part L of §4 equation 1.
+    #[arg(long)]
+    pub no_affine: bool,
+    /// Pin the skin's marker vertices to the measured markers (§5.1: better with accurate
+    /// markers, worse with a misplaced one).
+    #[arg(long)]
+    pub include_markers: bool,
 }
 
-/// How far the morphed joint centres are from a synthetic target's true ones, after the
-/// best rigid fit (the two world frames may differ by one), in % of the true body length.
-#[derive(Serialize, Debug)]
-pub struct TruthComparison {
-    /// R.m.s. over all segments.
-    pub joint_rms_pct: f64,
-    /// R.m.s. over the segments whose joint has markers of its own (a joint rule).
-    pub ruled_joint_rms_pct: f64,
-    /// The worst segment and its error.
-    pub worst: (String, f64),
+impl MorphArgs {
+    /// Arguments for a morph of `markers` or `tape` into `out`, the rest at defaults.
+    pub fn new(markers: Option<PathBuf>, tape: Option<PathBuf>, out: PathBuf) -> MorphArgs {
+        MorphArgs {
+            markers,
+            tape,
+            canonical: None,
+            out,
+            truth: None,
+            json: false,
+            kernel: "soliton".into(),
+            rbf_shape: 50.0,
+            no_affine: false,
+            include_markers: false,
+        }
+    }
+
+    /// The skin options these arguments ask for, on `canonical`.
+    pub fn skin_options(&self, canonical: &Canonical) -> anyhow::Result<SkinOptions> {
+        anyhow::ensure!(
+            self.rbf_shape > 0.0 && self.rbf_shape.is_finite(),
+            "--rbf-shape must be a positive number, got {}",
+            self.rbf_shape
+        );
+        let s = self.rbf_shape / 300.0 * canonical.body_length();
+        let kernel = Kernel::named(&self.kernel, s).ok_or_else(|| {
+            anyhow::anyhow!(
+                "--kernel {}: unknown; use one of {}",
+                self.kernel,
+                crate::rbf::KERNEL_NAMES.join(", ")
+            )
+        })?;
+        Ok(SkinOptions {
+            kernel,
+            affine: !self.no_affine,
+            include_markers: self.include_markers,
+        })
+    }
 }
 
-/// Compares joint centres of `got` with `truth` (same hierarchy).
-pub fn compare_joints(
-    got: &crate::model::Canonical,
-    truth: &crate::model::Canonical,
-) -> Option<TruthComparison> {
+/// Compares `got` (a morph with its skin) with a synthetic target's `truth` (same
+/// hierarchy and skin topology), after the best rigid fit (the two world frames may differ
+/// by one): joint centres and skin vertices, in % of the true body length.
+pub fn compare_to_truth(got: &Canonical, truth: &Canonical) -> Option<TruthComparison> {
     if got.segments.len() != truth.segments.len() {
         return None;
     }
-    let a: Vec<glam::DVec3> = got
-        .segments
-        .iter()
-        .map(|s| s.world_from_segment.translation)
-        .collect();
-    let b: Vec<glam::DVec3> = truth
-        .segments
-        .iter()
-        .map(|s| s.world_from_segment.translation)
-        .collect();
+    let joints = |m: &Canonical| -> Vec<glam::DVec3> {
+        m.segments
+            .iter()
+            .map(|s| s.world_from_segment.translation)
+            .collect()
+    };
+    let (a, b) = (joints(got), joints(truth));
     let f = crate::morph::fit::fit(&a, &b, false)?;
     let rules = crate::morph::hierarchy::rule_markers(got);
     let bl = truth.body_length().max(1e-9);
@@ -80,10 +122,23 @@ pub fn compare_joints(
             worst = (got.segments[i].name.clone(), e);
         }
     }
+    let (sa, sb) = (&got.skin.mesh.positions, &truth.skin.mesh.positions);
+    let skin_rms_pct = (!sa.is_empty() && sa.len() == sb.len())
+        .then(|| {
+            let g = crate::morph::fit::fit(sa, sb, false)?;
+            let ss: f64 = sa
+                .iter()
+                .zip(sb)
+                .map(|(p, q)| g.apply(*p).distance_squared(*q))
+                .sum();
+            Some(100.0 * (ss / sa.len() as f64).sqrt() / bl)
+        })
+        .flatten();
     Some(TruthComparison {
         joint_rms_pct: 100.0 * (all / a.len() as f64).sqrt() / bl,
         ruled_joint_rms_pct: 100.0 * (ruled / nr.max(1) as f64).sqrt() / bl,
         worst: (worst.0, 100.0 * worst.1 / bl),
+        skin_rms_pct,
     })
 }
 
@@ -110,137 +165,88 @@ pub struct SynthArgs {
     pub out: PathBuf,
 }
 
-/// A marker of the report: where it was measured (world frame), where the morphed model
-/// puts it, and the distance.
-#[derive(Serialize, Debug)]
-pub struct MarkerRow {
-    /// Protocol id.
-    pub id: String,
-    /// Measured (or estimated) position, world frame, metres.
-    pub measured: [f64; 3],
-    /// The morphed model's marker vertex.
-    pub fitted: [f64; 3],
-    /// Distance between them, metres.
-    pub residual_m: f64,
-    /// Whether the position was estimated rather than measured.
-    pub estimated: bool,
+/// A morph and its report, before anything is written.
+pub struct MorphRun {
+    /// The morphed model, skin included.
+    pub morph: ComponentMorph,
+    /// Its report.
+    pub report: MorphReport,
 }
 
-/// A tape measurement of the report.
-#[derive(Serialize, Debug)]
-pub struct MeasurementRow {
-    /// Protocol id.
-    pub id: String,
-    /// As entered, metres.
-    pub entered_m: f64,
-    /// Taken on the morphed model, metres; null where it needs the skin (girths).
-    pub remeasured_m: Option<f64>,
-    /// (remeasured - entered) / entered, percent.
-    pub difference_pct: Option<f64>,
-}
-
-/// Stage timings, milliseconds.
-#[derive(Serialize, Debug)]
-pub struct Timings {
-    /// The component morph (§3).
-    pub components: f64,
-    /// Everything, reading and writing included.
-    pub total: f64,
-}
-
-/// report.json.
-#[derive(Serialize, Debug)]
-pub struct Report {
-    /// `markers` or `tape`.
-    pub input: String,
-    /// The input file.
-    pub source: String,
-    /// Point of shoulder to point of buttock on the morphed model.
-    pub body_length_m: f64,
-    /// Overall scale relative to the canonical.
-    pub scale: f64,
-    /// Marker ids estimated rather than measured.
-    pub estimated: Vec<String>,
-    /// Timings.
-    pub timings_ms: Timings,
-    /// Conformational scale values applied.
-    pub scales: Vec<morph::AppliedScale>,
-    /// R.m.s. distance between measured and morphed markers, metres.
-    pub rms_marker_error_m: f64,
-    /// Per marker.
-    pub markers: Vec<MarkerRow>,
-    /// For tape input: per measurement.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub measurements: Vec<MeasurementRow>,
-    /// With `--truth`: the morphed joint centres against the true ones.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub truth: Option<TruthComparison>,
-}
-
-fn report(
-    m: &ComponentMorph,
-    input: &str,
-    source: &Path,
-    tape: Option<&[Option<f64>]>,
-    comp_ms: f64,
-) -> Report {
-    let markers: Vec<MarkerRow> = m
-        .model
-        .markers
-        .iter()
-        .zip(&m.markers)
-        .map(|(k, p)| MarkerRow {
-            id: k.id.clone(),
-            measured: p.to_array(),
-            fitted: k.position.to_array(),
-            residual_m: k.position.distance(*p),
-            estimated: m.estimated.contains(&k.id),
-        })
-        .collect();
-    let measured: Vec<&MarkerRow> = markers.iter().filter(|r| !r.estimated).collect();
-    let pool: Vec<&MarkerRow> = if measured.is_empty() {
-        markers.iter().collect()
+/// Morphs `canonical` to the input of `a` (markers or tape) with the skin interpolants
+/// `rbf` (built in `skin_setup_ms`), and reports on the fit: what `canter morph` does,
+/// minus the files.
+pub fn morph_and_report(
+    a: &MorphArgs,
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    skin_setup_ms: f64,
+) -> anyhow::Result<MorphRun> {
+    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let flagging = Flagging::default();
+    let mut timings = Timings::default();
+    let (mut m, input, source, tape) = if let Some(file) = &a.markers {
+        let set = input::load_markers(file)?;
+        let pts: Vec<_> = set.iter().map(|(_, p)| p).collect();
+        let t = std::time::Instant::now();
+        let m = morph::from_markers(canonical, &pts)
+            .with_context(|| format!("cannot morph to {}", file.display()))?;
+        timings.components = ms(t);
+        (m, "markers", file, None)
+    } else if let Some(file) = &a.tape {
+        let sheet = input::load_tape(file)?;
+        let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
+        let t = std::time::Instant::now();
+        let m = morph::from_tape(canonical, &values)
+            .with_context(|| format!("cannot morph to {}", file.display()))?;
+        timings.components = ms(t);
+        (m, "tape", file, Some(values))
     } else {
-        measured
+        anyhow::bail!("give --markers FILE or --tape FILE");
     };
-    let rms =
-        (pool.iter().map(|r| r.residual_m.powi(2)).sum::<f64>() / pool.len().max(1) as f64).sqrt();
-    let measurements = match tape {
-        Some(t) => {
-            let re = crate::measure::tape(&m.model);
-            crate::protocol::tape()
-                .iter()
-                .zip(t)
-                .zip(re)
-                .filter_map(|((info, e), r)| {
-                    let e = (*e)?;
-                    Some(MeasurementRow {
-                        id: info.id.clone(),
-                        entered_m: e,
-                        remeasured_m: r,
-                        difference_pct: r.map(|r| 100.0 * (r - e) / e),
-                    })
-                })
-                .collect()
+    let t = std::time::Instant::now();
+    morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
+    timings.skin = skin_setup_ms + ms(t);
+    let t = std::time::Instant::now();
+    let (markers, measurements) = match &tape {
+        None => (
+            report::marker_fits(canonical, rbf, &m, flagging),
+            Vec::new(),
+        ),
+        Some(values) => {
+            let remeasured = crate::measure::tape(&m.model);
+            (
+                report::markers(&m, &[]),
+                report::tape_fits(canonical, rbf, values, &remeasured, flagging),
+            )
         }
-        None => Vec::new(),
     };
-    Report {
+    timings.report = ms(t);
+    let o = rbf.options;
+    let mut report = MorphReport {
         input: input.to_string(),
         source: source.display().to_string(),
         body_length_m: m.model.body_length(),
         scale: m.scale,
+        rms_marker_error_m: 0.0,
+        rms_marker_error_pct: 0.0,
+        max_marker_error_m: 0.0,
+        flagged: Vec::new(),
         estimated: m.estimated.clone(),
-        timings_ms: Timings {
-            components: comp_ms,
-            total: 0.0,
+        timings_ms: timings,
+        skin: SkinSettings {
+            kernel: o.kernel.name().to_string(),
+            shape_m: o.kernel.shape(),
+            affine: o.affine,
+            include_markers: o.include_markers,
         },
         scales: m.scales.clone(),
-        rms_marker_error_m: rms,
         markers,
         measurements,
         truth: None,
-    }
+    };
+    report.summarise();
+    Ok(MorphRun { morph: m, report })
 }
 
 /// Runs `canter morph`.
@@ -248,89 +254,73 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let canonical_path = paths::canonical_model(a.canonical.as_deref());
     let canonical = paths::load_model(&canonical_path)?;
-    let (m, mut rep) = if let Some(file) = &a.markers {
-        let set = input::load_markers(file)?;
-        let pts: Vec<_> = set.iter().map(|(_, p)| p).collect();
-        let t = std::time::Instant::now();
-        let m = morph::from_markers(&canonical, &pts)
-            .with_context(|| format!("cannot morph to {}", file.display()))?;
-        let ms = t.elapsed().as_secs_f64() * 1e3;
-        let rep = report(&m, "markers", file, None, ms);
-        (m, rep)
-    } else if let Some(file) = &a.tape {
-        let sheet = input::load_tape(file)?;
-        let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
-        let t = std::time::Instant::now();
-        let m = morph::from_tape(&canonical, &values)
-            .with_context(|| format!("cannot morph to {}", file.display()))?;
-        let ms = t.elapsed().as_secs_f64() * 1e3;
-        let rep = report(&m, "tape", file, Some(&values), ms);
-        (m, rep)
-    } else {
-        anyhow::bail!("give --markers FILE or --tape FILE");
-    };
+    let t = std::time::Instant::now();
+    let rbf = SkinRbf::new(&canonical, a.skin_options(&canonical)?)
+        .context("cannot build the skin interpolants")?;
+    let setup = t.elapsed().as_secs_f64() * 1e3;
+    let MorphRun {
+        morph: m,
+        mut report,
+    } = morph_and_report(a, &canonical, &rbf, setup)?;
     if let Some(t) = &a.truth {
-        rep.truth = compare_joints(&m.model, &paths::load_model(t)?);
+        report.truth = compare_to_truth(&m.model, &paths::load_model(t)?);
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     paths::write_atomic(&a.out.join("morphed.glb"), &crate::glb::write(&m.model)?)?;
-    rep.timings_ms.total = started.elapsed().as_secs_f64() * 1e3;
-    let json = serde_json::to_string_pretty(&rep)?;
+    report.timings_ms.total = started.elapsed().as_secs_f64() * 1e3;
+    let json = serde_json::to_string_pretty(&report)?;
     paths::write_atomic(&a.out.join("report.json"), json.as_bytes())?;
+    let text = report.text();
+    paths::write_atomic(&a.out.join("report.txt"), text.as_bytes())?;
     if a.json {
         writeln!(out, "{json}")?;
     } else {
-        print_summary(&rep, &a.out, out)?;
+        print_summary(&report, &a.out, out)?;
     }
     Ok(())
 }
 
-/// The human summary of a morph report.
-pub fn print_summary(r: &Report, dir: &Path, out: &mut dyn Write) -> anyhow::Result<()> {
-    writeln!(
-        out,
-        "morphed to {} ({}): scale {:.3}, body length {:.3} m, components {:.2} ms",
-        r.source, r.input, r.scale, r.body_length_m, r.timings_ms.components
-    )?;
-    writeln!(
-        out,
-        "  marker r.m.s. {:.1} mm ({:.2} % of body length); {} estimated",
-        r.rms_marker_error_m * 1e3,
-        100.0 * r.rms_marker_error_m / r.body_length_m.max(1e-9),
-        r.estimated.len()
-    )?;
-    if let Some(t) = &r.truth {
-        writeln!(
-            out,
-            "  joint centres vs truth: r.m.s. {:.2} % of body length ({:.2} % with markers of their own), worst {} {:.2} %",
-            t.joint_rms_pct, t.ruled_joint_rms_pct, t.worst.0, t.worst.1
-        )?;
+/// The short summary `canter morph` prints; `canter report DIR` prints the whole table.
+pub fn print_summary(r: &MorphReport, dir: &Path, out: &mut dyn Write) -> anyhow::Result<()> {
+    let text = r.text();
+    // The summary lines, then the flagged rows only.
+    for line in text.lines().take_while(|l| !l.is_empty()) {
+        writeln!(out, "{line}")?;
     }
-    for m in &r.measurements {
-        match (m.remeasured_m, m.difference_pct) {
-            (Some(v), Some(d)) => writeln!(
-                out,
-                "  {:28} entered {:7.1} cm  re-measured {:7.1} cm  {:+5.1} %",
-                m.id,
-                m.entered_m * 100.0,
-                v * 100.0,
-                d
-            )?,
-            _ => writeln!(
-                out,
-                "  {:28} entered {:7.1} cm  (girths are re-measured once the skin is morphed)",
-                m.id,
-                m.entered_m * 100.0
-            )?,
-        }
+    for line in text.lines().filter(|l| l.starts_with('!')) {
+        writeln!(out, "{line}")?;
     }
     writeln!(
         out,
-        "wrote {} and {}",
+        "wrote {}, report.json and report.txt (canter report {} for the table)",
         dir.join("morphed.glb").display(),
-        dir.join("report.json").display()
+        dir.display()
     )?;
+    Ok(())
+}
+
+/// `canter report`.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// A directory written by `canter morph` (its report.json).
+    pub dir: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `canter report DIR`.
+pub fn run_report(a: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let file = a.dir.join("report.json");
+    let bytes = std::fs::read(&file).with_context(|| format!("cannot read {}", file.display()))?;
+    let r: MorphReport = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not a canter morph report", file.display()))?;
+    if a.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&r)?)?;
+    } else {
+        write!(out, "{}", r.text())?;
+    }
     Ok(())
 }
 

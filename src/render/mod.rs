@@ -280,6 +280,26 @@ pub struct Image {
 }
 
 impl Image {
+    /// `self` and `other` side by side (tops aligned, the gap filled with `self`'s
+    /// top-left colour): before-and-after pictures.
+    pub fn beside(&self, other: &Image) -> Image {
+        let (w, h) = (self.width + other.width, self.height.max(other.height));
+        let fill = self.pixel(0, 0);
+        let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+        for y in 0..h {
+            for img in [self, other] {
+                for x in 0..img.width {
+                    rgb.extend_from_slice(&img.get_pixel(x, y).unwrap_or(fill));
+                }
+            }
+        }
+        Image {
+            width: w,
+            height: h,
+            rgb,
+        }
+    }
+
     /// The colour at (`x`, `y`) from the top-left, or black if outside the image.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
         self.get_pixel(x, y).unwrap_or([0, 0, 0])

@@ -1,0 +1,763 @@
+//! How well the morphed model fits its input (§5.1), marker by marker and measurement by
+//! measurement, so that a misplaced marker or a mistyped measurement is found while the
+//! animal is still there.
+//!
+//! Each marker gets its residual (the morphed marker vertex against the measured point)
+//! and its leave-one-out residual: morph again without it, and see how far the model puts
+//! it from where it was measured. A marker is flagged when its leave-one-out residual
+//! stands out from the others' (median plus [`Flagging::spread`] robust standard
+//! deviations, never below [`Flagging::floor_pct`] of body length), and the reason names
+//! the likely slip: another landmark digitized, a left/right swap, a unit.
+
+use crate::model::Canonical;
+use crate::morph::fit::Similarity;
+use crate::morph::skin::{SkinRbf, Targets};
+use crate::morph::{self, ComponentMorph};
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// One marker's fit.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct MarkerFit {
+    /// Protocol id.
+    pub id: String,
+    /// Measured position, world frame, metres (the estimate for an estimated marker).
+    pub measured: [f64; 3],
+    /// The morphed model's marker vertex.
+    pub fitted: [f64; 3],
+    /// Distance between the two, metres.
+    pub residual_m: f64,
+    /// Distance between the measured point and where the morph without this marker puts
+    /// it, metres; null for estimated markers.
+    pub loo_residual_m: Option<f64>,
+    /// Whether it was estimated rather than measured.
+    pub estimated: bool,
+    /// Whether it does not fit the others.
+    pub flagged: bool,
+    /// Why it is flagged, and what likely happened.
+    pub reason: Option<String>,
+}
+
+/// One tape measurement's fit.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct MeasurementFit {
+    /// Protocol id.
+    pub id: String,
+    /// As entered, metres.
+    pub entered_m: f64,
+    /// Taken again on the morphed model (girths on its skin), metres.
+    pub remeasured_m: Option<f64>,
+    /// (remeasured − entered) / entered, percent.
+    pub difference_pct: Option<f64>,
+    /// Taken on the morph from all the other measurements, metres.
+    pub predicted_m: Option<f64>,
+    /// Whether it is inconsistent with the others.
+    pub flagged: bool,
+    /// Why it is flagged.
+    pub reason: Option<String>,
+}
+
+/// When a leave-one-out residual stands out.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Flagging {
+    /// Robust standard deviations (1.4826 × median absolute deviation) above the median.
+    pub spread: f64,
+    /// Never flag below this, percent of body length.
+    pub floor_pct: f64,
+    /// Tape: never flag a measurement within this many percent of its prediction.
+    pub tape_floor_pct: f64,
+}
+
+impl Default for Flagging {
+    fn default() -> Self {
+        Flagging {
+            spread: 6.0,
+            floor_pct: 3.0,
+            tape_floor_pct: 35.0,
+        }
+    }
+}
+
+/// Median and robust standard deviation of `v`.
+fn robust(v: &[f64]) -> (f64, f64) {
+    let med = median(v);
+    let dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
+    (med, 1.4826 * median(&dev))
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// The threshold above which a value of `v` stands out.
+fn threshold(v: &[f64], spread: f64, floor: f64) -> f64 {
+    let (med, sd) = robust(v);
+    (med + spread * sd).max(floor)
+}
+
+/// Where the model puts each measured marker when it is left out: morph again from the
+/// others (same world frame, so the frames compare) and take its marker vertex. `None`
+/// for estimated markers.
+pub fn leave_one_out(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    m: &ComponentMorph,
+) -> Vec<Option<DVec3>> {
+    let all: Vec<usize> = (0..m.markers.len()).collect();
+    leave_out(canonical, rbf, m, &all, &[])
+}
+
+/// [`leave_one_out`] for the markers `which`, each also without the markers `exclude`.
+fn leave_out(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    m: &ComponentMorph,
+    which: &[usize],
+    exclude: &[usize],
+) -> Vec<Option<DVec3>> {
+    let mut measured: Vec<Option<DVec3>> = canonical
+        .markers
+        .iter()
+        .zip(&m.markers)
+        .map(|(k, p)| (!m.estimated.contains(&k.id)).then_some(*p))
+        .collect();
+    for &e in exclude {
+        if let Some(x) = measured.get_mut(e) {
+            *x = None;
+        }
+    }
+    let n = measured.len();
+    (0..n)
+        .into_par_iter()
+        .map(|i| {
+            if !which.contains(&i) {
+                return None;
+            }
+            m.markers.get(i)?;
+            let mut target = measured.clone();
+            target[i] = None;
+            let mi = morph::from_aligned(canonical, &target).ok()?;
+            rbf.marker(i, &Targets::of(&mi.model, &mi.markers)).ok()
+        })
+        .collect()
+}
+
+/// The per-marker report of a marker morph with its skin: residuals, leave-one-out
+/// residuals and flags. A bad marker also spoils its neighbours' predictions, so flags
+/// are settled worst first: once the worst is flagged, the other suspects are predicted
+/// again without it (and their leave-one-out residuals are those), until none stands out.
+pub fn marker_fits(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    m: &ComponentMorph,
+    flagging: Flagging,
+) -> Vec<MarkerFit> {
+    let mut loo = leave_one_out(canonical, rbf, m);
+    let residual = |loo: &[Option<DVec3>], i: usize| loo[i].map(|q| q.distance(m.markers[i]));
+    let values: Vec<f64> = (0..loo.len()).filter_map(|i| residual(&loo, i)).collect();
+    let bl = m.model.body_length().abs().max(1e-9);
+    let limit = threshold(&values, flagging.spread, flagging.floor_pct * bl / 100.0);
+    let over = |loo: &[Option<DVec3>], pool: &[usize]| {
+        let mut v: Vec<(usize, f64)> = pool
+            .iter()
+            .filter_map(|&i| residual(loo, i).filter(|r| *r > limit).map(|r| (i, r)))
+            .collect();
+        v.sort_by(|a, b| b.1.total_cmp(&a.1));
+        v.into_iter().map(|(i, _)| i).collect::<Vec<_>>()
+    };
+    let all: Vec<usize> = (0..loo.len()).collect();
+    let mut suspects = over(&loo, &all);
+    let mut flagged: Vec<usize> = Vec::new();
+    while let Some((&worst, rest)) = suspects.split_first() {
+        flagged.push(worst);
+        if rest.is_empty() {
+            break;
+        }
+        let again = leave_out(canonical, rbf, m, rest, &flagged);
+        for &i in rest {
+            loo[i] = again[i];
+        }
+        suspects = over(&loo, rest);
+    }
+    let mut rows = markers(m, &loo);
+    let values: Vec<f64> = rows.iter().filter_map(|r| r.loo_residual_m).collect();
+    let (med, _) = robust(&values);
+    for &i in &flagged {
+        rows[i].flagged = true;
+        rows[i].reason = Some(explain(i, m, &loo, med, &flagged));
+    }
+    rows
+}
+
+/// The per-marker rows of a morph with its skin (`m.model.markers` on the skin), with
+/// the leave-one-out predictions `loo` (empty for none), not yet flagged.
+pub fn markers(m: &ComponentMorph, loo: &[Option<DVec3>]) -> Vec<MarkerFit> {
+    let rows: Vec<MarkerFit> = m
+        .model
+        .markers
+        .iter()
+        .zip(&m.markers)
+        .enumerate()
+        .map(|(i, (k, p))| {
+            let estimated = m.estimated.contains(&k.id);
+            MarkerFit {
+                id: k.id.clone(),
+                measured: p.to_array(),
+                fitted: k.position.to_array(),
+                residual_m: k.position.distance(*p),
+                loo_residual_m: if estimated {
+                    None
+                } else {
+                    loo.get(i).copied().flatten().map(|q| q.distance(*p))
+                },
+                estimated,
+                flagged: false,
+                reason: None,
+            }
+        })
+        .collect();
+    rows
+}
+
+/// The likely cause of marker `i`'s misfit.
+fn explain(
+    i: usize,
+    m: &ComponentMorph,
+    loo: &[Option<DVec3>],
+    typical: f64,
+    flagged: &[usize],
+) -> String {
+    let ids = crate::protocol::markers();
+    let measured = m.markers[i];
+    let r = loo[i].map_or(0.0, |q| q.distance(measured));
+    let cm = |x: f64| x * 100.0;
+    let head = format!(
+        "{:.1} cm from where the other markers put it ({:.0}x the typical {:.1} cm)",
+        cm(r),
+        r / typical.max(1e-6),
+        cm(typical)
+    );
+    // A left/right swap: each point sits where its twin should be.
+    if let Some(j) = morph::align::twin(&ids[i].id).and_then(|t| morph::align::index(&t))
+        && flagged.contains(&j)
+        && let (Some(pi), Some(pj)) = (loo[i], loo[j])
+    {
+        let crossed = measured.distance(pj).max(m.markers[j].distance(pi));
+        if crossed < 0.5 * r {
+            return format!("{head}; left/right swap with {}?", ids[j].id);
+        }
+    }
+    // A unit slip: the point read in another unit lands where it should be.
+    if let Some(pi) = loo[i]
+        && let Some((factor, d)) = unit_slip(m.world_from_input, measured, pi)
+        && d < 0.3 * r
+    {
+        return format!(
+            "{head}; a unit slip? scaled by {factor} it would be {:.1} cm off",
+            cm(d)
+        );
+    }
+    // Another landmark digitized: the point sits where a different marker should be.
+    let nearest = (0..loo.len())
+        .filter(|&j| j != i)
+        .map(|j| {
+            (
+                j,
+                measured.distance(loo[j].unwrap_or(m.model.markers[j].position)),
+            )
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((j, d)) = nearest
+        && d < 0.5 * r
+    {
+        return format!(
+            "{head}; it is {:.1} cm from where {} should be: digitized {} instead?",
+            cm(d),
+            ids[j].id,
+            ids[j].id
+        );
+    }
+    head
+}
+
+/// The unit factor (among mm, cm, m, in) that best maps the measured point onto the
+/// prediction in the digitizer's frame, and the distance left.
+fn unit_slip(
+    world_from_input: Similarity,
+    measured: DVec3,
+    predicted: DVec3,
+) -> Option<(f64, f64)> {
+    let inv = |q: DVec3| {
+        world_from_input.rotation.inverse() * (q - world_from_input.translation)
+            / world_from_input.scale
+    };
+    let (mi, pi) = (inv(measured), inv(predicted));
+    const FACTORS: [f64; 10] = [
+        10.0,
+        0.1,
+        100.0,
+        0.01,
+        1000.0,
+        0.001,
+        25.4,
+        1.0 / 25.4,
+        2.54,
+        1.0 / 2.54,
+    ];
+    FACTORS
+        .iter()
+        .map(|&k| (k, (mi * k).distance(pi) * world_from_input.scale))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// The per-measurement report of a tape morph: `entered` in protocol order (metres),
+/// `remeasured` on the morphed model with its skin, `predicted` from the morphs without
+/// each measurement ([`tape_leave_one_out`]).
+pub fn measurements(
+    entered: &[Option<f64>],
+    remeasured: &[Option<f64>],
+    predicted: &[Option<f64>],
+    flagging: Flagging,
+) -> Vec<MeasurementFit> {
+    let info = crate::protocol::tape();
+    let mut rows: Vec<MeasurementFit> = Vec::new();
+    for (k, t) in info.iter().enumerate() {
+        let Some(e) = entered.get(k).copied().flatten() else {
+            continue;
+        };
+        let r = remeasured.get(k).copied().flatten();
+        rows.push(MeasurementFit {
+            id: t.id.clone(),
+            entered_m: e,
+            remeasured_m: r,
+            difference_pct: r.map(|r| 100.0 * (r - e) / e),
+            predicted_m: predicted.get(k).copied().flatten(),
+            flagged: false,
+            reason: None,
+        });
+    }
+    let off = |r: &MeasurementFit| r.predicted_m.map(|p| 100.0 * (r.entered_m - p).abs() / p);
+    let values: Vec<f64> = rows.iter().filter_map(off).collect();
+    let (med, _) = robust(&values);
+    let limit = threshold(&values, flagging.spread, flagging.tape_floor_pct);
+    for r in &mut rows {
+        let (Some(d), Some(p)) = (off(r), r.predicted_m) else {
+            continue;
+        };
+        if d > limit {
+            r.flagged = true;
+            let ratio = r.entered_m / p;
+            let slip = [
+                (2.54, "in entered as cm?"),
+                (1.0 / 2.54, "cm entered as in?"),
+                (10.0, "mm/cm slip?"),
+                (0.1, "cm/mm slip?"),
+            ]
+            .iter()
+            .find(|(k, _)| (ratio / k - 1.0).abs() < 0.08)
+            .map(|(_, s)| format!("; {s}"))
+            .unwrap_or_default();
+            r.reason = Some(format!(
+                "entered {:.1} cm, the other measurements give {:.1} cm ({:+.0} %, typical {:.0} %){slip}",
+                r.entered_m * 100.0,
+                p * 100.0,
+                100.0 * (r.entered_m - p) / p,
+                med
+            ));
+        }
+    }
+    rows
+}
+
+/// The per-measurement report of a tape morph, flags settled worst first as for markers
+/// ([`marker_fits`]): a wrong head length also spoils the head width predicted from it.
+pub fn tape_fits(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    entered: &[Option<f64>],
+    remeasured: &[Option<f64>],
+    flagging: Flagging,
+) -> Vec<MeasurementFit> {
+    let all: Vec<usize> = (0..entered.len()).collect();
+    let mut predicted = tape_leave_out(canonical, rbf, entered, &all, &[]);
+    let mut excluded: Vec<usize> = Vec::new();
+    loop {
+        let rows = measurements(entered, remeasured, &predicted, flagging);
+        let info = crate::protocol::tape();
+        let index = |id: &str| info.iter().position(|t| t.id == id);
+        let mut suspects: Vec<(usize, f64)> = rows
+            .iter()
+            .filter(|r| r.flagged)
+            .filter_map(|r| Some((index(&r.id)?, r.predicted_m?)))
+            .filter(|(k, _)| !excluded.contains(k))
+            .map(|(k, p)| (k, (entered[k].unwrap_or(p) - p).abs() / p))
+            .collect();
+        suspects.sort_by(|a, b| b.1.total_cmp(&a.1));
+        if suspects.len() < 2 {
+            return rows;
+        }
+        // The culprit is the suspect whose removal clears the most of the others (the
+        // largest deviation is not: a head width predicted from a wrong head length can be
+        // further off than the head length itself).
+        let keys: Vec<usize> = suspects.iter().map(|s| s.0).collect();
+        let mut best: Option<(usize, usize, Vec<Option<f64>>)> = None;
+        for &c in &keys {
+            let rest: Vec<usize> = keys.iter().copied().filter(|&k| k != c).collect();
+            let mut ex = excluded.clone();
+            ex.push(c);
+            let again = tape_leave_out(canonical, rbf, entered, &rest, &ex);
+            let mut trial = predicted.clone();
+            for &k in &rest {
+                trial[k] = again[k];
+            }
+            let left = measurements(entered, remeasured, &trial, flagging)
+                .iter()
+                .filter(|r| r.flagged && index(&r.id).is_some_and(|k| rest.contains(&k)))
+                .count();
+            if best.as_ref().is_none_or(|b| left < b.1) {
+                best = Some((c, left, trial));
+            }
+        }
+        let Some((c, _, trial)) = best else {
+            return rows;
+        };
+        excluded.push(c);
+        predicted = trial;
+    }
+}
+
+/// Each entered measurement as the morph from all the others measures it (girths on the
+/// morphed skin): what it should have been if it is the odd one out.
+pub fn tape_leave_one_out(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    entered: &[Option<f64>],
+) -> Vec<Option<f64>> {
+    let all: Vec<usize> = (0..entered.len()).collect();
+    tape_leave_out(canonical, rbf, entered, &all, &[])
+}
+
+/// [`tape_leave_one_out`] for the measurements `which`, each also without `exclude`.
+fn tape_leave_out(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    entered: &[Option<f64>],
+    which: &[usize],
+    exclude: &[usize],
+) -> Vec<Option<f64>> {
+    let info = crate::protocol::tape();
+    let mut base = entered.to_vec();
+    for &e in exclude {
+        if let Some(x) = base.get_mut(e) {
+            *x = None;
+        }
+    }
+    (0..entered.len())
+        .into_par_iter()
+        .map(|k| {
+            if !which.contains(&k) {
+                return None;
+            }
+            entered[k]?;
+            let mut t = base.clone();
+            t[k] = None;
+            let mut mk = morph::from_tape(canonical, &t).ok()?;
+            if info.get(k).is_some_and(|i| i.kind == "girth") {
+                morph::morph_skin(rbf, &mut mk).ok()?;
+                crate::measure::girth(&mk.model, &info[k].id)
+            } else {
+                crate::measure::linear(&mk.model).get(k).copied().flatten()
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robust_statistics_ignore_one_outlier() {
+        let mut v: Vec<f64> = (0..40).map(|i| 1.0 + 0.01 * i as f64).collect();
+        let (m0, s0) = robust(&v);
+        v.push(1000.0);
+        let (m1, s1) = robust(&v);
+        assert!((m0 - m1).abs() < 0.01 && (s0 - s1).abs() < 0.02);
+        assert!(threshold(&v, 6.0, 0.0) < 10.0);
+        assert_eq!(threshold(&v, 6.0, 50.0), 50.0);
+        assert_eq!(median(&[]), 0.0);
+        assert_eq!(median(&[3.0, 1.0]), 2.0);
+    }
+
+    #[test]
+    fn unit_slip_finds_the_factor() {
+        let w = Similarity::IDENTITY;
+        let p = DVec3::new(0.3, 0.5, -0.2);
+        let (k, d) = unit_slip(w, p / 10.0, p).unwrap();
+        assert_eq!(k, 10.0);
+        assert!(d < 1e-12);
+        let (k, _) = unit_slip(w, p * 25.4, p).unwrap();
+        assert!((k - 1.0 / 25.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_mistyped_measurement_is_flagged_with_its_prediction() {
+        let n = crate::protocol::tape().len();
+        let entered: Vec<Option<f64>> = (0..n).map(|k| Some(0.5 + 0.03 * k as f64)).collect();
+        let mut predicted: Vec<Option<f64>> = entered
+            .iter()
+            .enumerate()
+            .map(|(k, e)| e.map(|e| e * (1.0 + 0.02 * ((k % 5) as f64 - 2.0))))
+            .collect();
+        let mut typo = entered.clone();
+        typo[3] = Some(entered[3].unwrap() * 24.0 / 42.0);
+        predicted[3] = entered[3];
+        let rows = measurements(&typo, &vec![None; n], &predicted, Flagging::default());
+        let flagged: Vec<&str> = rows
+            .iter()
+            .filter(|r| r.flagged)
+            .map(|r| r.id.as_str())
+            .collect();
+        assert_eq!(flagged, [crate::protocol::tape()[3].id.as_str()]);
+        let rows = measurements(&entered, &vec![None; n], &predicted, Flagging::default());
+        assert!(rows.iter().all(|r| !r.flagged));
+    }
+}
+
+/// Stage timings of a morph, milliseconds.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Timings {
+    /// The component morph (§3).
+    pub components: f64,
+    /// The skin morph (§4): zone systems factorised, solved and evaluated.
+    pub skin: f64,
+    /// This report: residuals, leave-one-out morphs, re-measurement.
+    pub report: f64,
+    /// Everything, reading and writing included.
+    pub total: f64,
+}
+
+/// How the skin was interpolated, as recorded in the report.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct SkinSettings {
+    /// Kernel name.
+    pub kernel: String,
+    /// Its shape s, metres (canonical space).
+    pub shape_m: f64,
+    /// Whether the interpolants have an affine part.
+    pub affine: bool,
+    /// Whether the markers were in the feature set.
+    pub include_markers: bool,
+}
+
+/// A synthetic target's truth against the morph.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct TruthComparison {
+    /// Joint centres, r.m.s. over all segments, % of the true body length.
+    pub joint_rms_pct: f64,
+    /// Joint centres with markers of their own (a joint rule), r.m.s., %.
+    pub ruled_joint_rms_pct: f64,
+    /// The worst segment and its error, %.
+    pub worst: (String, f64),
+    /// Skin vertices against the truth's (same topology), r.m.s., %; null without skin.
+    pub skin_rms_pct: Option<f64>,
+}
+
+/// report.json: everything about one morph.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct MorphReport {
+    /// `markers` or `tape`.
+    pub input: String,
+    /// The input file.
+    pub source: String,
+    /// Point of shoulder to point of buttock on the morphed model.
+    pub body_length_m: f64,
+    /// Overall scale relative to the canonical.
+    pub scale: f64,
+    /// R.m.s. residual over the measured markers, metres.
+    pub rms_marker_error_m: f64,
+    /// The same, % of body length.
+    pub rms_marker_error_pct: f64,
+    /// Largest residual of a measured marker, metres.
+    pub max_marker_error_m: f64,
+    /// Ids of flagged markers and measurements.
+    pub flagged: Vec<String>,
+    /// Marker ids estimated rather than measured.
+    pub estimated: Vec<String>,
+    /// Timings.
+    pub timings_ms: Timings,
+    /// The skin interpolation.
+    pub skin: SkinSettings,
+    /// Conformational scale values applied.
+    pub scales: Vec<crate::morph::AppliedScale>,
+    /// Per marker, protocol order.
+    pub markers: Vec<MarkerFit>,
+    /// For tape input: per measurement entered.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub measurements: Vec<MeasurementFit>,
+    /// With a synthetic target's truth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<TruthComparison>,
+}
+
+impl MorphReport {
+    /// The residual statistics over the measured markers (all, when none is measured).
+    pub fn summarise(&mut self) {
+        let measured: Vec<f64> = self
+            .markers
+            .iter()
+            .filter(|r| !r.estimated)
+            .map(|r| r.residual_m)
+            .collect();
+        let pool: Vec<f64> = if measured.is_empty() {
+            self.markers.iter().map(|r| r.residual_m).collect()
+        } else {
+            measured
+        };
+        let n = pool.len().max(1) as f64;
+        self.rms_marker_error_m = (pool.iter().map(|r| r * r).sum::<f64>() / n).sqrt();
+        self.rms_marker_error_pct = 100.0 * self.rms_marker_error_m / self.body_length_m.max(1e-9);
+        self.max_marker_error_m = pool.iter().copied().fold(0.0, f64::max);
+        self.flagged = self
+            .markers
+            .iter()
+            .filter(|r| r.flagged)
+            .map(|r| r.id.clone())
+            .chain(
+                self.measurements
+                    .iter()
+                    .filter(|r| r.flagged)
+                    .map(|r| r.id.clone()),
+            )
+            .collect();
+    }
+
+    /// The text form (`canter report DIR`, report.txt): the summary, then a table of the
+    /// markers sorted by leave-one-out residual, flagged rows first, then the measurements.
+    pub fn text(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::new();
+        let cm = |m: f64| m * 100.0;
+        let _ = writeln!(
+            s,
+            "{} ({}): body length {:.3} m, scale {:.3}",
+            self.source, self.input, self.body_length_m, self.scale
+        );
+        let _ = writeln!(
+            s,
+            "marker r.m.s. {:.1} mm ({:.2} % of body length), max {:.1} mm; {} flagged, {} estimated",
+            self.rms_marker_error_m * 1e3,
+            self.rms_marker_error_pct,
+            self.max_marker_error_m * 1e3,
+            self.flagged.len(),
+            self.estimated.len()
+        );
+        let _ = writeln!(
+            s,
+            "skin: {} kernel, s = {:.3} m, {}, markers {}in the feature set",
+            self.skin.kernel,
+            self.skin.shape_m,
+            if self.skin.affine {
+                "affine part"
+            } else {
+                "no affine part"
+            },
+            if self.skin.include_markers {
+                ""
+            } else {
+                "not "
+            }
+        );
+        let t = &self.timings_ms;
+        let _ = writeln!(
+            s,
+            "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, total {:.0} ms",
+            t.components, t.skin, t.report, t.total
+        );
+        if let Some(tr) = &self.truth {
+            let _ = writeln!(
+                s,
+                "against the truth: joints {:.2} % r.m.s. ({:.2} % with markers of their own), worst {} {:.2} %{}",
+                tr.joint_rms_pct,
+                tr.ruled_joint_rms_pct,
+                tr.worst.0,
+                tr.worst.1,
+                tr.skin_rms_pct
+                    .map(|v| format!("; skin {v:.2} % r.m.s."))
+                    .unwrap_or_default()
+            );
+        }
+        let measured = self.markers.iter().any(|r| !r.estimated);
+        if measured {
+            let mut rows: Vec<&MarkerFit> = self.markers.iter().filter(|r| !r.estimated).collect();
+            rows.sort_by(|a, b| {
+                b.flagged.cmp(&a.flagged).then(
+                    b.loo_residual_m
+                        .unwrap_or(0.0)
+                        .total_cmp(&a.loo_residual_m.unwrap_or(0.0)),
+                )
+            });
+            let _ = writeln!(
+                s,
+                "\n  {:28} {:>9} {:>9}  note",
+                "marker", "fit cm", "l-o-o cm"
+            );
+            for r in rows {
+                let _ = writeln!(
+                    s,
+                    "{} {:28} {:>9.2} {:>9}  {}",
+                    if r.flagged { "!" } else { " " },
+                    r.id,
+                    cm(r.residual_m),
+                    r.loo_residual_m
+                        .map(|v| format!("{:.2}", cm(v)))
+                        .unwrap_or_else(|| "-".into()),
+                    r.reason.as_deref().unwrap_or("")
+                );
+            }
+        }
+        if !self.estimated.is_empty() && measured {
+            let _ = writeln!(s, "\nestimated: {}", self.estimated.join(", "));
+        }
+        if !self.measurements.is_empty() {
+            let mut rows: Vec<&MeasurementFit> = self.measurements.iter().collect();
+            rows.sort_by_key(|r| std::cmp::Reverse(r.flagged));
+            let _ = writeln!(
+                s,
+                "\n  {:28} {:>9} {:>9} {:>7} {:>10}  note",
+                "measurement", "entered", "model", "diff %", "others cm"
+            );
+            for r in rows {
+                let _ = writeln!(
+                    s,
+                    "{} {:28} {:>9.1} {:>9} {:>7} {:>10}  {}",
+                    if r.flagged { "!" } else { " " },
+                    r.id,
+                    cm(r.entered_m),
+                    r.remeasured_m
+                        .map(|v| format!("{:.1}", cm(v)))
+                        .unwrap_or_else(|| "-".into()),
+                    r.difference_pct
+                        .map(|v| format!("{v:+.1}"))
+                        .unwrap_or_else(|| "-".into()),
+                    r.predicted_m
+                        .map(|v| format!("{:.1}", cm(v)))
+                        .unwrap_or_else(|| "-".into()),
+                    r.reason.as_deref().unwrap_or("")
+                );
+            }
+        }
+        s
+    }
+}
