@@ -62,6 +62,14 @@ fn a_bad_spec_fails_naming_file_line_and_field_and_keeps_the_old_artifact() {
             "cell = 0.01.8",
             "field `cell`",
         ),
+        // Regression: the rump was in both the hip and croup width rules, so a wide
+        // horse's rump was scaled twice.
+        (
+            "morph.toml",
+            "tissues = [\"buttock\"]",
+            "tissues = [\"buttock\", \"rump\"]",
+            "both scale tissue `l_rump`",
+        ),
     ];
     for (file, from, to, expect) in cases {
         let (o, before, after) = build_with_edit(file, from, to);

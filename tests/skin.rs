@@ -64,14 +64,12 @@ fn skin_error(got: &Canonical, truth: &Canonical) -> f64 {
 
 #[test]
 fn morphed_skin_keeps_topology_and_fits_markers_and_truth() {
-    // (preset, skin r.m.s. bound), % of body length; markers under 1 % everywhere. The
-    // skin target is 0.75 %: the wide draft and the widest random horses miss it, because
-    // no marker measures the width of a leg (docs/skin-morph.md).
+    // Markers under 1 % and skin under 0.75 % of body length r.m.s. (docs/skin-morph.md).
     for (preset, skin_bound) in [
         (Preset::Pony, 0.75),
         (Preset::Riding, 0.75),
-        (Preset::Random, 1.0),
-        (Preset::Draft, 1.0),
+        (Preset::Random, 0.75),
+        (Preset::Draft, 0.75),
     ] {
         for seed in [1, 2] {
             let s = target(preset, seed);

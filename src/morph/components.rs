@@ -90,6 +90,8 @@ pub fn morphed_model(
         }
     }
     let o = placement.overall;
+    // Each muscle's slice scale, slice by slice: what its anchors' offsets scale by.
+    let mut slice_scale: Vec<Vec<f64>> = vec![Vec::new(); out.muscles.len()];
     for (mi, mu) in out.muscles.iter_mut().enumerate() {
         for a in &mut mu.attachments {
             a.local = scales[a.segment] * a.local;
@@ -113,6 +115,7 @@ pub fn morphed_model(
                     g *= 1.0 + (a.net - 1.0) * w;
                 }
             }
+            slice_scale[mi].push(g);
             *sl = MuscleSlice {
                 half_thickness: sl.half_thickness * g,
                 half_width: sl.half_width * g,
@@ -150,7 +153,17 @@ pub fn morphed_model(
     let frames: Vec<DAffine3> = out.segments.iter().map(|s| s.world_from_segment).collect();
     let shapes: Vec<_> = out.muscles.iter().map(|m| m.shape(&frames)).collect();
     // A bone anchor is fixed in its segment's (scaled) frame; a muscle anchor's parameters
-    // are relative to the slices, but its offset and residual are lengths: they scale too.
+    // are relative to the slices, but its offset and residual are lengths: they scale with
+    // the slices under them.
+    let scale_at = |m: usize, s: f64| {
+        let g = &slice_scale[m];
+        if g.is_empty() {
+            return o;
+        }
+        let k = (s.max(0.0).floor() as usize).min(g.len() - 1);
+        let t = (s - k as f64).clamp(0.0, 1.0);
+        g[k] * (1.0 - t) + g[(k + 1).min(g.len() - 1)] * t
+    };
     // A tissue anchor is relative to its ellipsoid's radii: it follows them as it is.
     let follow = |a: &Anchor| match *a {
         Anchor::Tissue { .. } => *a,
@@ -168,8 +181,8 @@ pub fn morphed_model(
             muscle,
             s,
             angle,
-            offset: offset * o,
-            residual: residual * o,
+            offset: offset * scale_at(muscle, s),
+            residual: residual * scale_at(muscle, s),
         },
     };
     for f in &mut out.features {

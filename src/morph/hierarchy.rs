@@ -86,11 +86,35 @@ fn primary_child(model: &Canonical, i: usize) -> Option<usize> {
         .map(|(j, _)| j)
 }
 
+/// The target's width relative to the canonical's, net of the overall scale: the mean
+/// ratio of the hip and shoulder widths (1 when they are missing).
+fn body_width(canonical: &[DVec3], target: &[DVec3], overall: f64) -> f64 {
+    let pairs = [
+        ("l_tuber_coxae", "r_tuber_coxae"),
+        ("l_point_of_shoulder", "r_point_of_shoulder"),
+    ];
+    let ratios: Vec<f64> = pairs
+        .iter()
+        .filter_map(|(a, b)| {
+            let (a, b) = (super::align::index(a)?, super::align::index(b)?);
+            let c = canonical.get(a)?.distance(*canonical.get(b)?);
+            let t = target.get(a)?.distance(*target.get(b)?);
+            (c > 1e-9).then(|| t / c / overall.max(1e-9))
+        })
+        .collect();
+    if ratios.is_empty() {
+        1.0
+    } else {
+        (ratios.iter().sum::<f64>() / ratios.len() as f64).clamp(0.7, 1.5)
+    }
+}
+
 /// Places the hierarchy on `target` (complete, world frame), given the canonical markers.
 pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placement {
     let n = model.segments.len();
     let overall = fit(canonical, target, true).map_or(1.0, |s| s.scale);
     let rules = rule_markers(model);
+    let width = body_width(canonical, target, overall);
     let joint_c: Vec<DVec3> = model
         .segments
         .iter()
@@ -105,7 +129,16 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
             let s: Vec<DVec3> = idx.iter().map(|&k| canonical[k]).collect();
             let d: Vec<DVec3> = idx.iter().map(|&k| target[k]).collect();
             if let Some(f) = fit(&s, &d, true) {
-                joint[i] = Some(f.apply(joint_c[i]));
+                // A limb's markers are on its lateral skin: a wider limb puts them further
+                // from the joint, so its lateral offset scales with the body's width.
+                let extra = if model.segments[i].side != Side::Midline {
+                    let c = s.iter().sum::<DVec3>() / s.len() as f64;
+                    let off = f.rotation * (joint_c[i] - c) * f.scale;
+                    DVec3::X * (off.x * (width - 1.0))
+                } else {
+                    DVec3::ZERO
+                };
+                joint[i] = Some(f.apply(joint_c[i]) + extra);
                 affine[i] = Some(super::fit::affine_fit(&s, &d, &f, AFFINE_PRIOR).0);
                 rule_fit[i] = Some(f);
             }

@@ -993,6 +993,36 @@ impl Spec {
                 ));
             }
         }
+        // Tissue radii multiply across rules: two rules on one tissue along one direction
+        // would scale it twice (a 25 % wider croup became 56 % wider).
+        for (i, a) in self.morph.scale.iter().enumerate() {
+            for b in &self.morph.scale[i + 1..] {
+                let (u, v) = (
+                    glam::DVec3::from_array(a.axis),
+                    glam::DVec3::from_array(b.axis),
+                );
+                if u.normalize_or_zero().dot(v.normalize_or_zero()).abs() < 1e-6 {
+                    continue;
+                }
+                for t in tissues {
+                    let hit = |r: &crate::morph::ScaleRule| {
+                        r.tissues
+                            .iter()
+                            .any(|p| crate::morph::rules::matches(p, &t.name))
+                    };
+                    if hit(a) && hit(b) {
+                        return Err(invalid(
+                            "name",
+                            &b.name,
+                            format!(
+                                "scale rules `{}` and `{}` both scale tissue `{}` along the same direction: list it in one",
+                                a.name, b.name, t.name
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
         Ok(())
     }
 
