@@ -375,3 +375,34 @@ fn morph_writes_the_skin_and_report_prints_the_table() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("report.json"), "{}", stderr(&o));
 }
+
+/// Regression: on a 1:9 scale model digitized with 1 mm noise (the paper's set-up), the
+/// tibia's rule had only the stifle, patella and tibial condyle, a centimetre apart at
+/// that scale: the noise swung the tibia and the report flagged four clean markers.
+#[test]
+fn a_scale_model_digitized_with_a_millimetre_of_noise_flags_nothing() {
+    for seed in [1, 2] {
+        let s = synth(
+            canonical(),
+            &SynthOptions {
+                preset: Preset::Draft,
+                seed,
+                noise: 0.001,
+                scale: 1.0 / 9.0,
+            },
+        );
+        let m = morphed(&s.markers);
+        let rows = report::marker_fits(canonical(), rbf(), &m, Flagging::default());
+        assert!(
+            flagged(&rows).is_empty(),
+            "seed {seed}: {:?}",
+            flagged(&rows)
+        );
+        let worst = rows.iter().map(|r| r.residual_m).fold(0.0, f64::max);
+        // 1 mm per axis is 0.9 % of this model's body length already.
+        assert!(
+            worst < 0.04 * s.truth.body_length(),
+            "seed {seed}: worst residual {worst} m"
+        );
+    }
+}
