@@ -15,6 +15,7 @@
 )]
 
 pub mod canonical;
+pub mod capture;
 pub mod cli;
 pub mod digitizer;
 pub mod geometry;
@@ -30,3 +31,4 @@ pub mod report;
 pub mod scene;
 pub mod spec;
 pub mod synth;
+pub mod tui;

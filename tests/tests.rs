@@ -4,6 +4,7 @@
 mod util;
 
 mod canonical;
+mod capture;
 mod cli;
 mod digitizer;
 mod gltf_validator;

@@ -41,6 +41,10 @@ pub enum Command {
     /// Print the fit report of a morph: markers sorted by leave-one-out residual, flagged
     /// first, and the tape measurements.
     Report(super::morph::ReportArgs),
+    /// The capture terminal UI: walk the marker or tape protocol with an arm, the keyboard
+    /// or a recorded session; each point checked at once, morphed in the background,
+    /// everything journaled (resume with `--session DIR`).
+    Capture(super::capture::CaptureArgs),
     /// Make a synthetic target horse: markers, tape sheet and the true model.
     Synth(super::morph::SynthArgs),
 }

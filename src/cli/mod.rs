@@ -3,6 +3,7 @@
 
 pub mod args;
 mod canonical;
+pub mod capture;
 mod demo;
 pub mod digitizer;
 pub mod morph;
@@ -27,6 +28,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         Command::Measurements(a) => protocols::run_measurements(&a, out),
         Command::Morph(a) => morph::run_morph(&a, out),
         Command::Report(a) => morph::run_report(&a, out),
+        Command::Capture(a) => capture::run(&a, out),
         Command::Synth(a) => morph::run_synth(&a, out),
     }
 }

@@ -182,28 +182,61 @@ pub fn morph_and_report(
     rbf: &SkinRbf,
     skin_setup_ms: f64,
 ) -> anyhow::Result<MorphRun> {
-    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
-    let flagging = Flagging::default();
-    let mut timings = Timings::default();
-    let (mut m, input, source, tape) = if let Some(file) = &a.markers {
+    if let Some(file) = &a.markers {
         let set = input::load_markers(file)?;
         let pts: Vec<_> = set.iter().map(|(_, p)| p).collect();
-        let t = std::time::Instant::now();
-        let m = morph::from_markers(canonical, &pts)
-            .with_context(|| format!("cannot morph to {}", file.display()))?;
-        timings.components = ms(t);
-        (m, "markers", file, None)
+        morph_input(
+            canonical,
+            rbf,
+            &Input::Markers(pts),
+            &file.display().to_string(),
+            skin_setup_ms,
+        )
+        .with_context(|| format!("cannot morph to {}", file.display()))
     } else if let Some(file) = &a.tape {
         let sheet = input::load_tape(file)?;
         let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
-        let t = std::time::Instant::now();
-        let m = morph::from_tape(canonical, &values)
-            .with_context(|| format!("cannot morph to {}", file.display()))?;
-        timings.components = ms(t);
-        (m, "tape", file, Some(values))
+        morph_input(
+            canonical,
+            rbf,
+            &Input::Tape(values),
+            &file.display().to_string(),
+            skin_setup_ms,
+        )
+        .with_context(|| format!("cannot morph to {}", file.display()))
     } else {
         anyhow::bail!("give --markers FILE or --tape FILE");
+    }
+}
+
+/// What a morph starts from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Input {
+    /// Markers in protocol order, metres, any rigid frame (`None` where not taken).
+    Markers(Vec<Option<glam::DVec3>>),
+    /// Tape measurements in protocol order, metres (`None` where not taken).
+    Tape(Vec<Option<f64>>),
+}
+
+/// Morphs `canonical` to `input` (named `source` in the report) with the skin
+/// interpolants `rbf`, and reports on the fit: the library side of `canter morph`, also
+/// run by the capture workflow after each point.
+pub fn morph_input(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    input: &Input,
+    source: &str,
+    skin_setup_ms: f64,
+) -> anyhow::Result<MorphRun> {
+    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let flagging = Flagging::default();
+    let mut timings = Timings::default();
+    let t = std::time::Instant::now();
+    let (mut m, input, tape) = match input {
+        Input::Markers(pts) => (morph::from_markers(canonical, pts)?, "markers", None),
+        Input::Tape(values) => (morph::from_tape(canonical, values)?, "tape", Some(values)),
     };
+    timings.components = ms(t);
     let t = std::time::Instant::now();
     morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
     timings.skin = skin_setup_ms + ms(t);
@@ -225,7 +258,7 @@ pub fn morph_and_report(
     let o = rbf.options;
     let mut report = MorphReport {
         input: input.to_string(),
-        source: source.display().to_string(),
+        source: source.to_string(),
         body_length_m: m.model.body_length(),
         scale: m.scale,
         rms_marker_error_m: 0.0,

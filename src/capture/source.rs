@@ -1,0 +1,348 @@
+//! Where captured points come from, each in a thread that talks to the capture loop over
+//! channels: a real arm on a serial port, the project's emulated arm on a pseudo-terminal
+//! (driven through the same host code), or a recorded session played back. Every byte to
+//! and from an arm is recorded to the session's serial.log, so any session replays.
+
+use crate::digitizer::emulator::{Emulator, EmulatorConfig, Placement, Target};
+use crate::digitizer::serial::{
+    Event, Host, HostOptions, SerialTransport, Transport, TransportError,
+};
+use crate::digitizer::session_log::Recorder;
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// What a source reports.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SourceEvent {
+    /// Signed on: the arm's description.
+    Connected(String),
+    /// The live tip, millimetres in the arm's current base frame, and the pedal.
+    Tip(DVec3, bool),
+    /// A point captured by the pedal, millimetres, current base frame.
+    Point(DVec3),
+    /// The port went away: capture is paused until it is back.
+    Disconnected(String),
+    /// The port is back.
+    Reconnected,
+    /// The emulated stylus cannot reach the current marker from this base: re-base.
+    OutOfReach(String),
+    /// The source cannot go on.
+    Failed(String),
+    /// A replayed session has no more points.
+    Ended,
+}
+
+/// What the capture loop asks of a source.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SourceCommand {
+    /// (Emulated arm) rest the stylus on this marker of the target horse.
+    Aim(String),
+    /// (Emulated arm) move the tip by this much, millimetres.
+    Nudge(DVec3),
+    /// (Emulated arm) press the pedal, as the operator's Enter or Space.
+    Press,
+    /// (Emulated arm) move the arm's base to reach the current marker.
+    MoveBase,
+    /// Stop.
+    Quit,
+}
+
+/// A running source.
+pub struct Source {
+    /// Events from the source.
+    pub events: Receiver<SourceEvent>,
+    commands: Sender<SourceCommand>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Source {
+    /// Sends a command (ignored when the source has ended).
+    pub fn send(&self, c: SourceCommand) {
+        let _ = self.commands.send(c);
+    }
+}
+
+impl Drop for Source {
+    fn drop(&mut self) {
+        let _ = self.commands.send(SourceCommand::Quit);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Passes a transport's disconnects and reconnects on to the capture loop.
+struct Notify<T: Transport> {
+    inner: T,
+    tx: Sender<SourceEvent>,
+}
+
+impl<T: Transport> Transport for Notify<T> {
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        self.inner.write_all(bytes)
+    }
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
+        self.inner.read(buf, timeout)
+    }
+    fn flush_input(&mut self) -> Result<(), TransportError> {
+        self.inner.flush_input()
+    }
+    fn reconnect(&mut self) -> Result<(), TransportError> {
+        self.inner.reconnect()
+    }
+    fn pause(&mut self, d: Duration) {
+        self.inner.pause(d)
+    }
+    fn now(&self) -> Duration {
+        self.inner.now()
+    }
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Disconnect(why) => {
+                let _ = self.tx.send(SourceEvent::Disconnected(why.clone()));
+            }
+            Event::Reconnect => {
+                let _ = self.tx.send(SourceEvent::Reconnected);
+            }
+            _ => {}
+        }
+        self.inner.event(event)
+    }
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+}
+
+type LoggedHost = Host<Notify<Recorder<SerialTransport, std::io::BufWriter<std::fs::File>>>>;
+
+fn open_host(
+    port: &str,
+    baud: u32,
+    log: &Path,
+    tx: &Sender<SourceEvent>,
+    what: &str,
+) -> anyhow::Result<LoggedHost> {
+    use anyhow::Context;
+    let serial =
+        SerialTransport::open(port, baud).with_context(|| format!("cannot open {port}"))?;
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .with_context(|| format!("cannot open {}", log.display()))?;
+    let headers = [
+        ("session", what.to_string()),
+        ("device", port.to_string()),
+        ("baud", baud.to_string()),
+        ("generator", "canter capture".to_string()),
+    ];
+    let recorder = Recorder::new(serial, std::io::BufWriter::new(file), &headers)?;
+    let mut host = Host::new(
+        Notify {
+            inner: recorder,
+            tx: tx.clone(),
+        },
+        HostOptions::default(),
+    );
+    let info = host
+        .connect()
+        .with_context(|| format!("cannot sign on to {port}"))?;
+    let _ = tx.send(SourceEvent::Connected(format!(
+        "{} {} (serial {}) on {port}",
+        info.product_name, info.model, info.serial
+    )));
+    Ok(host)
+}
+
+/// Polls `host` until told to quit, reporting the tip and captured points; `step` runs
+/// each turn with the commands received (the emulated operator's hands).
+fn poll_loop(
+    mut host: LoggedHost,
+    tx: Sender<SourceEvent>,
+    rx: Receiver<SourceCommand>,
+    mut step: impl FnMut(&SourceCommand, &Sender<SourceEvent>),
+    mut each: impl FnMut(bool),
+) {
+    let period = Duration::from_millis(10);
+    let mut last_tip = Instant::now() - Duration::from_secs(1);
+    loop {
+        let tick = Instant::now();
+        while let Ok(c) = rx.try_recv() {
+            if c == SourceCommand::Quit {
+                let _ = host.close();
+                return;
+            }
+            step(&c, &tx);
+        }
+        let before = host.points().len();
+        match host.poll() {
+            Ok(sample) => {
+                let captured = host.points().len() > before;
+                each(captured);
+                if let Some(p) = sample.captured {
+                    let _ = tx.send(SourceEvent::Point(DVec3::from_array(p.tip_mm)));
+                }
+                if last_tip.elapsed() > Duration::from_millis(50) {
+                    let _ = tx.send(SourceEvent::Tip(
+                        sample.pose.tip_mm(),
+                        sample.packet.buttons != 0,
+                    ));
+                    last_tip = Instant::now();
+                }
+            }
+            Err(e) => {
+                let _ = tx.send(SourceEvent::Failed(format!("{e:#}")));
+                return;
+            }
+        }
+        std::thread::sleep(period.saturating_sub(tick.elapsed()));
+    }
+}
+
+/// A real arm on `port`.
+pub fn port(port: &str, baud: u32, log: PathBuf) -> Source {
+    let (tx, events) = channel();
+    let (commands, rx) = channel();
+    let port = port.to_string();
+    let handle = std::thread::spawn(move || {
+        match open_host(&port, baud, &log, &tx, "capture from a digitizer arm") {
+            Ok(host) => poll_loop(host, tx, rx, |_, _| {}, |_| {}),
+            Err(e) => {
+                let _ = tx.send(SourceEvent::Failed(format!("{e:#}")));
+            }
+        }
+    });
+    Source {
+        events,
+        commands,
+        handle: Some(handle),
+    }
+}
+
+/// The emulated arm on a pseudo-terminal in `dir`, its stylus resting on the markers of
+/// `targets` (world frame, millimetres) placed in front of it at `scale`; everything is
+/// recorded to `log`.
+pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) -> Source {
+    let (tx, events) = channel();
+    let (commands, rx) = channel();
+    let handle = std::thread::spawn(move || {
+        let emu = match Emulator::spawn(EmulatorConfig::default(), &dir, "arm") {
+            Ok(e) => e,
+            Err(e) => {
+                let _ = tx.send(SourceEvent::Failed(format!(
+                    "cannot start the emulated arm: {e}"
+                )));
+                return;
+            }
+        };
+        let path = emu.path().to_string_lossy().into_owned();
+        let host = match open_host(&path, 115200, &log, &tx, "capture from the emulated arm") {
+            Ok(h) => h,
+            Err(e) => {
+                let _ = tx.send(SourceEvent::Failed(format!("{e:#}")));
+                return;
+            }
+        };
+        let placed = Placement {
+            scale,
+            width_scale: 1.0,
+            at_mm: DVec3::new(300.0, 0.0, 0.0),
+        }
+        .place(&targets);
+        let ctl = emu.control().clone();
+        let mut aim: Option<DVec3> = None;
+        let mut nudge = DVec3::ZERO;
+        // The arm's base, as a translation of the first base (millimetres).
+        let mut base = DVec3::ZERO;
+        let pressed: std::cell::Cell<Option<Instant>> = std::cell::Cell::new(None);
+        let reach = |ctl: &crate::digitizer::emulator::ArmControl,
+                     aim: Option<DVec3>,
+                     nudge: DVec3,
+                     base: DVec3,
+                     tx: &Sender<SourceEvent>,
+                     id: &str| {
+            if let Some(a) = aim
+                && ctl.move_tip_to(a - base + nudge).is_err()
+            {
+                let _ = tx.send(SourceEvent::OutOfReach(id.to_string()));
+            }
+        };
+        let mut current = String::new();
+        poll_loop(
+            host,
+            tx,
+            rx,
+            |c, tx| match c {
+                SourceCommand::Aim(id) => {
+                    current = id.clone();
+                    aim = placed.iter().find(|t| &t.id == id).map(|t| t.mm);
+                    nudge = DVec3::ZERO;
+                    reach(&ctl, aim, nudge, base, tx, &current);
+                }
+                SourceCommand::Nudge(d) => {
+                    nudge += *d;
+                    reach(&ctl, aim, nudge, base, tx, &current);
+                }
+                SourceCommand::Press => {
+                    ctl.press(1);
+                    pressed.set(Some(Instant::now()));
+                }
+                SourceCommand::MoveBase => {
+                    // Walk the stand along the body so the current marker sits where the
+                    // first marker of the session sat: comfortably in reach.
+                    if let Some(a) = aim {
+                        base = DVec3::new(a.x - 300.0, 0.0, a.z);
+                        reach(&ctl, aim, nudge, base, tx, &current);
+                    }
+                }
+                SourceCommand::Quit => {}
+            },
+            |captured| {
+                if let Some(t) = pressed.get()
+                    && (captured || t.elapsed() > Duration::from_millis(300))
+                {
+                    ctl.release();
+                    pressed.set(None);
+                }
+            },
+        );
+        emu.stop();
+    });
+    Source {
+        events,
+        commands,
+        handle: Some(handle),
+    }
+}
+
+/// A recorded session's captured points, played back at their own pace (`speed` times
+/// faster).
+pub fn replay(points: Vec<(f64, DVec3)>, speed: f64) -> Source {
+    let (tx, events) = channel();
+    let (commands, rx) = channel::<SourceCommand>();
+    let handle = std::thread::spawn(move || {
+        let _ = tx.send(SourceEvent::Connected("recorded session".into()));
+        let start = Instant::now();
+        let t0 = points.first().map_or(0.0, |p| p.0);
+        for (t, p) in points {
+            let due = Duration::from_secs_f64(((t - t0) / speed.max(1e-3)).max(0.0));
+            while start.elapsed() < due {
+                if let Ok(SourceCommand::Quit) = rx.try_recv() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let _ = tx.send(SourceEvent::Tip(p, true));
+            let _ = tx.send(SourceEvent::Point(p));
+        }
+        let _ = tx.send(SourceEvent::Ended);
+    });
+    Source {
+        events,
+        commands,
+        handle: Some(handle),
+    }
+}

@@ -1,0 +1,137 @@
+//! What the capture screen shows, as plain data: the capture loop fills a [`CaptureView`]
+//! from the session, and [`super::draw`] turns it into widgets. Keeping the two apart lets
+//! the screens be tested with ratatui's `TestBackend` from hand-made views.
+
+/// Which protocol is being walked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// The 89 marker points, from an arm or typed.
+    Markers,
+    /// The 30 tape measurements.
+    Tape,
+}
+
+/// One protocol entry as the screen lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Protocol id.
+    pub id: String,
+    /// Taken, skipped, or still to do.
+    pub state: RowState,
+    /// Flagged by the report (drawn in red).
+    pub flagged: bool,
+}
+
+/// Where an entry stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RowState {
+    /// Not taken yet.
+    Todo,
+    /// Taken.
+    Taken,
+    /// Skipped by the operator.
+    Skipped,
+}
+
+/// A point of the side-view diagram: canonical side-view coordinates (z along the body,
+/// y up, metres) so the diagram does not depend on the digitizer frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiagramPoint {
+    /// Along the body (+ toward the head), metres.
+    pub z: f64,
+    /// Height, metres.
+    pub y: f64,
+    /// How to draw it.
+    pub kind: PointKind,
+}
+
+/// The kinds of diagram point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointKind {
+    /// A protocol landmark not yet taken (faint).
+    Todo,
+    /// A captured point.
+    Taken,
+    /// A captured point the report flags (red).
+    Flagged,
+    /// The current marker (highlighted).
+    Current,
+}
+
+/// The report panel's content.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReportPanel {
+    /// R.m.s. marker residual, millimetres, and as % of body length.
+    pub rms_mm: Option<f64>,
+    /// The same, % of body length.
+    pub rms_pct: Option<f64>,
+    /// Flagged ids with their reasons.
+    pub flagged: Vec<(String, String)>,
+    /// Ids estimated rather than measured.
+    pub estimated: usize,
+    /// A morph is running in the background: its label (e.g. "morphing 42 markers").
+    pub busy: Option<String>,
+    /// When the last morph finished, milliseconds it took.
+    pub last_ms: Option<f64>,
+}
+
+/// The live state of the source: the arm's tip and pedal, or the typed entry.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SourcePanel {
+    /// Short name of the source: "MicroScribe 3DX on /dev/ttyUSB0", "emulated arm", "typed".
+    pub name: String,
+    /// Live tip, millimetres in the first base frame, when an arm is connected.
+    pub tip_mm: Option<[f64; 3]>,
+    /// Pedal held.
+    pub pedal: bool,
+    /// The text being typed (typed and tape sources).
+    pub input: Option<String>,
+    /// The arm is disconnected: what happened (capture is paused).
+    pub disconnected: Option<String>,
+}
+
+/// Everything the capture screen draws.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaptureView {
+    /// Markers or tape.
+    pub mode: Mode,
+    /// The protocol, in capture order, with where each entry stands.
+    pub rows: Vec<Row>,
+    /// Index of the current entry in `rows`.
+    pub current: usize,
+    /// The current entry's landmark or definition.
+    pub description: String,
+    /// The current entry's role or instrument ("bony landmark", "tape", ...).
+    pub role: String,
+    /// The side-view diagram's points (markers mode; empty for tape).
+    pub diagram: Vec<DiagramPoint>,
+    /// The source's live state.
+    pub source: SourcePanel,
+    /// How far the last capture was from where the fit of the others expects it, cm.
+    pub last_distance_cm: Option<f64>,
+    /// The status line: "CHECK l_tuber_ischii: 8.1 cm from where the fit expects it",
+    /// prompts, errors.
+    pub status: String,
+    /// Whether the status line is a warning (drawn in red or reverse video).
+    pub status_is_warning: bool,
+    /// The report panel.
+    pub report: ReportPanel,
+    /// Re-basing in progress: markers re-taken from the new base so far, and the fit's
+    /// r.m.s. (mm) once three are in.
+    pub rebase: Option<(usize, Option<f64>)>,
+    /// The help overlay is open.
+    pub help: bool,
+    /// Draw without colour (NO_COLOR).
+    pub no_color: bool,
+}
+
+/// The number of entries taken.
+impl CaptureView {
+    /// Entries taken.
+    pub fn taken(&self) -> usize {
+        self.rows
+            .iter()
+            .filter(|r| r.state == RowState::Taken)
+            .count()
+    }
+}

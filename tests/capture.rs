@@ -1,0 +1,281 @@
+//! The capture UI in a real terminal under tmux: a whole emulated digitization with one
+//! point nudged 8 cm (CHECK at once), a SIGKILL in the middle and a resume that loses
+//! nothing, and the tape flow with a typo that the report flags.
+
+use crate::util::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// A private tmux server running one command in a W×H terminal.
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn start(name: &str, dir: &Path, cmd: &str) -> Option<Tmux> {
+        if Command::new("tmux").arg("-V").output().is_err() {
+            eprintln!("tmux is not installed: .ci/run installs it; skipping {name}");
+            return None;
+        }
+        let socket = format!("canter-test-{name}-{}", std::process::id());
+        let t = Tmux { socket };
+        let ok = Command::new("tmux")
+            .args([
+                "-L",
+                &t.socket,
+                "new-session",
+                "-d",
+                "-x",
+                "100",
+                "-y",
+                "30",
+            ])
+            .arg("-c")
+            .arg(dir)
+            .arg(format!("exec {cmd}"))
+            .status()
+            .expect("tmux")
+            .success();
+        assert!(ok, "tmux new-session failed");
+        Some(t)
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let ok = Command::new("tmux")
+            .args(["-L", &self.socket, "send-keys"])
+            .args(keys)
+            .status()
+            .expect("tmux")
+            .success();
+        assert!(ok, "send-keys {keys:?}");
+    }
+
+    fn screen(&self) -> String {
+        let o = Command::new("tmux")
+            .args(["-L", &self.socket, "capture-pane", "-p"])
+            .output()
+            .expect("tmux");
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    }
+
+    /// Waits until the screen shows `text`.
+    fn wait_for(&self, text: &str, timeout: Duration) -> String {
+        let t = Instant::now();
+        loop {
+            let s = self.screen();
+            if s.contains(text) {
+                return s;
+            }
+            assert!(
+                t.elapsed() < timeout,
+                "waited {timeout:?} for {text:?}; the screen:\n{s}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn pid(&self) -> i32 {
+        let o = Command::new("tmux")
+            .args(["-L", &self.socket, "list-panes", "-F", "#{pane_pid}"])
+            .output()
+            .expect("tmux");
+        String::from_utf8_lossy(&o.stdout)
+            .trim()
+            .parse()
+            .expect("pid")
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .status();
+    }
+}
+
+fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_canter"))
+}
+
+/// `canter capture --session SESSION SOURCE` under tmux in `dir`.
+fn capture_in_tmux(name: &str, dir: &Path, session: &Path, source: &str) -> Option<Tmux> {
+    let cmd = format!(
+        "{} capture --session {} {source} --canonical {}",
+        bin().display(),
+        session.display(),
+        root().join("canonical/horse.glb").display()
+    );
+    Tmux::start(name, dir, &cmd)
+}
+
+fn journal_count(dir: &Path, event: &str) -> usize {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| l.contains(&format!("\"event\":\"{event}\"")))
+        .count()
+}
+
+/// Presses Enter and waits until the journal holds `n` captures.
+fn capture(t: &Tmux, dir: &Path, n: usize) {
+    t.keys(&["Enter"]);
+    let start = Instant::now();
+    while journal_count(dir, "capture") < n {
+        if start.elapsed() > Duration::from_secs(2) {
+            // A press the host did not see (like an operator's): press again.
+            t.keys(&["Enter"]);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(15),
+            "capture {n} never came; screen:\n{}",
+            t.screen()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let session = d.join("s");
+    let Some(t) = capture_in_tmux("emulate", d, &session, "--emulate") else {
+        return;
+    };
+    t.wait_for("0/89", Duration::from_secs(20));
+    t.wait_for("tip", Duration::from_secs(20));
+    let ids: Vec<String> = canter::protocol::markers()
+        .iter()
+        .map(|m| m.id.clone())
+        .collect();
+    let nudged = 29;
+    for (k, id) in ids.iter().enumerate().take(45) {
+        if k == nudged {
+            for _ in 0..8 {
+                t.keys(&["X"]);
+            }
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        capture(&t, &session, k + 1);
+        if k == nudged {
+            // CHECK with its id, at once.
+            let s = t.wait_for(&format!("CHECK {id}"), Duration::from_millis(1500));
+            assert!(s.contains("cm from where the fit expects it"), "{s}");
+        }
+    }
+    t.wait_for("45/89", Duration::from_secs(5));
+    // SIGKILL in the middle: nothing shown as taken is lost.
+    let pid = t.pid();
+    let ok = Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .expect("kill")
+        .success();
+    assert!(ok);
+    drop(t);
+    assert_eq!(journal_count(&session, "capture"), 45);
+    assert_eq!(journal_count(&session, "check"), 1);
+    // Resume with the session directory alone.
+    let t = capture_in_tmux("resume", d, &session, "").expect("tmux");
+    let s = t.wait_for("45/89", Duration::from_secs(20));
+    assert!(s.contains(&ids[45]), "resumed on the wrong marker:\n{s}");
+    t.wait_for("tip", Duration::from_secs(20));
+    for n in 46..=89 {
+        capture(&t, &session, n);
+    }
+    t.wait_for("89/89", Duration::from_secs(5));
+    t.wait_for("wrote markers", Duration::from_secs(60));
+    for f in [
+        "markers.csv",
+        "report.json",
+        "report.txt",
+        "morphed.glb",
+        "serial.log",
+    ] {
+        assert!(session.join(f).exists(), "{f}");
+    }
+    for f in ["skin-side.png", "components-side.png"] {
+        assert!(session.join("renders").join(f).exists(), "{f}");
+    }
+    // The kept nudged marker is flagged by the report, and the others fit.
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(session.join("report.json")).expect("report"))
+            .expect("json");
+    let flagged: Vec<&str> = r["flagged"]
+        .as_array()
+        .expect("flagged")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    assert!(flagged.contains(&ids[nudged].as_str()), "{flagged:?}");
+    assert!(flagged.len() <= 2, "{flagged:?}");
+    t.keys(&["q"]);
+}
+
+#[test]
+fn the_tape_flow_takes_units_skips_and_flags_a_typo() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let o = canter(
+        d,
+        &["synth", "--preset", "riding", "--seed", "2", "--out", "t"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sheet = std::fs::read_to_string(d.join("t/tape.csv")).expect("tape");
+    let values: Vec<(String, f64)> = sheet
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((f.first()?.to_string(), f.get(1)?.parse().ok()?))
+        })
+        .collect();
+    let session = d.join("s");
+    let Some(t) = capture_in_tmux("tape", d, &session, "--tape") else {
+        return;
+    };
+    t.wait_for("0/30", Duration::from_secs(20));
+    let mut entered = 0;
+    for (k, (id, cm)) in values.iter().enumerate() {
+        let text = match id.as_str() {
+            // A typo: 38 for a 68 cm head.
+            "head_length" => "38 cm".to_string(),
+            // In inches, as a tape may read.
+            "withers_height" => format!("{:.2} in", cm / 2.54),
+            _ => format!("{cm:.1} cm"),
+        };
+        if id == "neck_circumference" {
+            t.keys(&["s"]);
+        } else {
+            t.keys(&["-l", &text]);
+            t.keys(&["Enter"]);
+            entered += 1;
+        }
+        let start = Instant::now();
+        while journal_count(&session, "measurement") + journal_count(&session, "skip") < k + 1 {
+            assert!(
+                start.elapsed() < Duration::from_secs(5),
+                "{id} not taken; screen:\n{}",
+                t.screen()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    assert_eq!(journal_count(&session, "measurement"), entered);
+    t.wait_for("wrote markers", Duration::from_secs(60));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(session.join("report.json")).expect("report"))
+            .expect("json");
+    let flagged: Vec<&str> = r["flagged"]
+        .as_array()
+        .expect("flagged")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    assert_eq!(flagged, ["head_length"], "{}", r["measurements"]);
+    // The screen shows it flagged too.
+    t.wait_for("head_length", Duration::from_secs(5));
+    t.keys(&["q"]);
+}
