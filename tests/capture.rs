@@ -279,3 +279,15 @@ fn the_tape_flow_takes_units_skips_and_flags_a_typo() {
     t.wait_for("head_length", Duration::from_secs(5));
     t.keys(&["q"]);
 }
+
+#[test]
+fn capture_without_a_terminal_says_so_instead_of_panicking() {
+    let tmp = tempdir();
+    let o = canter(tmp.path(), &["capture", "--session", "s", "--typed"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("needs a terminal"), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    // A session directory without a journal and no source: what to give.
+    let o = canter(tmp.path(), &["capture", "--session", "empty"]);
+    assert_eq!(o.status.code(), Some(1));
+}

@@ -29,6 +29,8 @@ pub enum SourceEvent {
     Reconnected,
     /// The emulated stylus cannot reach the current marker from this base: re-base.
     OutOfReach(String),
+    /// The emulated stylus rests on the marker.
+    Reached(String),
     /// The source cannot go on.
     Failed(String),
     /// A replayed session has no more points.
@@ -264,13 +266,18 @@ pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) ->
                      base: DVec3,
                      tx: &Sender<SourceEvent>,
                      id: &str| {
-            if let Some(a) = aim
-                && ctl.move_tip_to(a - base + nudge).is_err()
-            {
-                let _ = tx.send(SourceEvent::OutOfReach(id.to_string()));
+            if let Some(a) = aim {
+                let _ = tx.send(match ctl.move_tip_to(a - base + nudge) {
+                    Ok(_) => SourceEvent::Reached(id.to_string()),
+                    Err(_) => SourceEvent::OutOfReach(id.to_string()),
+                });
             }
         };
         let mut current = String::new();
+        // Where the stylus was sent for each captured point (the emulated operator's
+        // memory of what it touched), and where it is sent now.
+        let taken: std::cell::RefCell<Vec<DVec3>> = std::cell::RefCell::new(Vec::new());
+        let aim_now: std::cell::Cell<Option<DVec3>> = std::cell::Cell::new(None);
         poll_loop(
             host,
             tx,
@@ -279,6 +286,7 @@ pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) ->
                 SourceCommand::Aim(id) => {
                     current = id.clone();
                     aim = placed.iter().find(|t| &t.id == id).map(|t| t.mm);
+                    aim_now.set(aim);
                     nudge = DVec3::ZERO;
                     reach(&ctl, aim, nudge, base, tx, &current);
                 }
@@ -291,16 +299,29 @@ pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) ->
                     pressed.set(Some(Instant::now()));
                 }
                 SourceCommand::MoveBase => {
-                    // Walk the stand along the body so the current marker sits where the
-                    // first marker of the session sat: comfortably in reach.
+                    // Move the stand so that the current marker and the captured ones
+                    // nearest to it sit about 30 cm in front of the arm: an operator
+                    // leapfrogs so that the markers to re-touch are in reach too.
                     if let Some(a) = aim {
-                        base = DVec3::new(a.x - 300.0, 0.0, a.z);
+                        let mut near: Vec<DVec3> = taken.borrow().clone();
+                        near.sort_by(|p, q| p.distance(a).total_cmp(&q.distance(a)));
+                        near.truncate(3);
+                        if near.is_empty() {
+                            // Nothing taken yet: cover the first markers of the protocol.
+                            near = placed.iter().take(6).map(|t| t.mm).collect();
+                        }
+                        near.push(a);
+                        let c = near.iter().sum::<DVec3>() / near.len() as f64;
+                        base = c - DVec3::new(300.0, 0.0, 0.0);
                         reach(&ctl, aim, nudge, base, tx, &current);
                     }
                 }
                 SourceCommand::Quit => {}
             },
             |captured| {
+                if captured && let Some(a) = aim_now.get() {
+                    taken.borrow_mut().push(a);
+                }
                 if let Some(t) = pressed.get()
                     && (captured || t.elapsed() > Duration::from_millis(300))
                 {

@@ -143,6 +143,10 @@ struct App {
     last_distance_cm: Option<f64>,
     /// Markers whose capture failed its check (left out of the others' predictions).
     suspects: Vec<String>,
+    /// The emulated stylus rests on the current marker (always true for other sources).
+    reached: bool,
+    /// While re-basing: the marker to take next, which the new base must reach.
+    rebase_next: usize,
     writing: Option<std::sync::mpsc::Receiver<Result<(), String>>>,
     help: bool,
     quit: bool,
@@ -151,6 +155,13 @@ struct App {
 
 /// Runs `canter capture`.
 pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    {
+        use std::io::IsTerminal;
+        anyhow::ensure!(
+            std::io::stdout().is_terminal() && std::io::stdin().is_terminal(),
+            "canter capture is an interactive screen and needs a terminal; for files use `canter morph`"
+        );
+    }
     let canonical_path = paths::canonical_model(a.canonical.as_deref());
     let canonical = Arc::new(paths::load_model(&canonical_path)?);
     let (mut journal, entries) = Journal::open(&a.session)?;
@@ -217,6 +228,8 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             v
         }),
         writing: None,
+        reached: !matches!(spec, SourceSpec::Emulate { .. }),
+        rebase_next: 0,
         help: false,
         quit: false,
         no_color: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
@@ -224,7 +237,7 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     app.source = app.start_source()?;
     app.aim();
     app.submit();
-    let mut terminal = ratatui::init();
+    let mut terminal = ratatui::try_init().context("cannot open the terminal")?;
     let result = app.event_loop(&mut terminal);
     ratatui::restore();
     result?;
@@ -403,9 +416,12 @@ impl App {
         self.aim();
     }
 
-    fn aim(&self) {
+    fn aim(&mut self) {
         if let (Some(s), Some(id)) = (&self.source, self.session.ids.get(self.session.current)) {
             s.send(SourceCommand::Aim(id.clone()));
+            if matches!(self.spec, SourceSpec::Emulate { .. }) {
+                self.reached = false;
+            }
         }
     }
 
@@ -446,16 +462,14 @@ impl App {
                 );
                 return Ok(());
             }
-            self.session.rebase = Some(Rebasing::default());
-            // Start on the last captured marker: the nearest to the new base.
-            if let Some(i) = (0..self.session.ids.len())
-                .rev()
-                .find(|&i| self.session.taken(i))
-            {
-                self.session.current = i;
-            }
+            // The arm moves toward the marker to take next.
             if let Some(s) = &self.source {
                 s.send(SourceCommand::MoveBase);
+            }
+            self.rebase_next = self.session.current;
+            self.session.rebase = Some(Rebasing::default());
+            if let Some(i) = self.rebase_candidate() {
+                self.session.current = i;
             }
             self.aim();
             self.say(
@@ -485,6 +499,24 @@ impl App {
             ),
         }
         Ok(())
+    }
+
+    /// While re-basing: the captured marker nearest (on the canonical) to the marker to
+    /// take next, not yet touched from the new base.
+    fn rebase_candidate(&self) -> Option<usize> {
+        let s = &self.session;
+        let touched: Vec<usize> = s
+            .rebase
+            .as_ref()
+            .map(|r| r.points.iter().map(|(i, _)| *i).collect())
+            .unwrap_or_default();
+        let goal = self.canonical.markers.get(self.rebase_next)?.position;
+        (0..s.ids.len())
+            .filter(|&i| s.taken(i) && !touched.contains(&i))
+            .min_by(|&a, &b| {
+                let d = |i: usize| self.canonical.markers[i].position.distance(goal);
+                d(a).total_cmp(&d(b))
+            })
     }
 
     fn capture_key(&mut self) -> anyhow::Result<()> {
@@ -534,6 +566,16 @@ impl App {
 
     /// A point from the arm or the keyboard, millimetres at the current base.
     fn take(&mut self, raw: DVec3) -> anyhow::Result<()> {
+        if !self.reached {
+            let id = self.session.ids[self.session.current].clone();
+            self.say(
+                format!(
+                    "{id} is not under the stylus (out of reach?): not taken; press l to re-base"
+                ),
+                true,
+            );
+            return Ok(());
+        }
         let Some(e) = self.session.capture(raw) else {
             self.say(
                 "while re-basing, touch a marker already captured".into(),
@@ -557,8 +599,8 @@ impl App {
                         .saturating_sub(self.session.rebase.as_ref().map_or(0, |r| r.points.len()))
                 ),
             };
-            // Move on to the previous captured marker.
-            if let Some(j) = (0..i).rev().find(|&j| self.session.taken(j)) {
+            // On to the next captured marker nearest the new base.
+            if let Some(j) = self.rebase_candidate() {
                 self.session.current = j;
             }
             self.aim();
@@ -627,6 +669,11 @@ impl App {
                 SourceEvent::Reconnected => {
                     self.disconnected = None;
                     self.say("arm back: capture resumed".into(), false);
+                }
+                SourceEvent::Reached(id) => {
+                    if self.session.ids.get(self.session.current) == Some(&id) {
+                        self.reached = true;
+                    }
                 }
                 SourceEvent::OutOfReach(id) => {
                     if self.session.taken_count() == 0 {
