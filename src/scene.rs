@@ -1,8 +1,9 @@
 //! Turns a creature model into a scene for the software renderer: which layers to draw
-//! (skin, bones, muscles, tissue, markers, features, zones, segments) and in what colours.
+//! (skin, bones, muscles, tissue, markers, features, zones, segments) and in what colours,
+//! and which markers to highlight with their ids.
 
-use crate::model::Canonical;
-use crate::render::{MeshColors, Scene, SceneMesh, ScenePoint, ScenePolyline, Shading};
+use crate::model::{Canonical, Marker};
+use crate::render::{MeshColors, Scene, SceneLabel, SceneMesh, ScenePoint, ScenePolyline, Shading};
 use std::str::FromStr;
 
 /// One drawable layer of the model.
@@ -82,6 +83,10 @@ const MUSCLE: [u8; 3] = [184, 62, 56];
 const TISSUE: [u8; 3] = [226, 190, 120];
 const MARKER: [u8; 3] = [20, 110, 230];
 const FEATURE: [u8; 3] = [250, 220, 40];
+/// Colour of highlighted markers ([`highlight_markers`]).
+const HIGHLIGHT: [u8; 3] = [255, 214, 10];
+/// Radius of highlighted markers, output pixels (plain markers are 6).
+const HIGHLIGHT_RADIUS_PX: f64 = 8.0;
 
 /// A distinct colour for zone `i` (golden-angle hues).
 pub fn zone_color(i: usize) -> [u8; 3] {
@@ -204,4 +209,43 @@ pub fn scene(model: &Canonical, layers: &[Layer]) -> Scene {
         }
     }
     s
+}
+
+/// The markers of `model` with the given ids, in the order given.
+///
+/// # Errors
+/// The first id the model has no marker for, named with the closest protocol id when
+/// one is close (`` `l_tuber_coxe` is not a marker id of protocols/markers.csv (did you
+/// mean `l_tuber_coxae`?) ``).
+pub fn find_markers<'a>(model: &'a Canonical, ids: &[&str]) -> Result<Vec<&'a Marker>, String> {
+    ids.iter()
+        .map(|id| {
+            model.markers.iter().find(|m| m.id == *id).ok_or_else(|| {
+                // A marker sheet checks ids against the protocol and names the closest.
+                match crate::input::MarkerSet::new().set(id, None) {
+                    Err(e) => e.to_string(),
+                    Ok(()) => format!("the model has no marker `{id}`"),
+                }
+            })
+        })
+        .collect()
+}
+
+/// Adds `markers` to `scene` highlighted: larger than the markers layer's dots, in a
+/// bright yellow, drawn over everything (so pick a view that faces them) and each
+/// labelled with its id.
+pub fn highlight_markers(scene: &mut Scene, markers: &[&Marker]) {
+    for m in markers {
+        scene.points.push(ScenePoint {
+            position: m.position,
+            color: HIGHLIGHT,
+            radius_px: HIGHLIGHT_RADIUS_PX,
+            on_top: true,
+        });
+        scene.labels.push(SceneLabel {
+            anchor: m.position,
+            text: m.id.clone(),
+            clear_px: HIGHLIGHT_RADIUS_PX,
+        });
+    }
 }

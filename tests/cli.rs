@@ -171,3 +171,50 @@ fn a_file_that_is_not_a_canter_model_is_refused_clearly() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("junk.glb"), "{}", stderr(&o));
 }
+
+#[test]
+fn render_highlights_the_markers_asked_for_and_names_an_unknown_id() {
+    let tmp = tempdir();
+    let model = root().join("canonical/horse.glb");
+    let model = model.to_str().expect("utf8");
+    let render = |extra: &[&str], out: &str| {
+        let mut args = vec![
+            "render",
+            model,
+            "--layers",
+            "skin,bones",
+            "--width",
+            "320",
+            "--height",
+            "200",
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        canter(tmp.path(), &args)
+    };
+    let o = render(&[], "plain.png");
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (view, zoom, out) in [("side", false, "a.png"), ("right", true, "b.png")] {
+        let mut extra = vec!["--view", view, "--markers", "poll, l_tmj,withers"];
+        if zoom {
+            extra.push("--zoom");
+        }
+        let o = render(&extra, out);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let bytes = std::fs::read(tmp.path().join(out)).expect("png");
+        assert_eq!(&bytes[1..4], b"PNG");
+    }
+    let plain = std::fs::read(tmp.path().join("plain.png")).expect("png");
+    assert_ne!(plain, std::fs::read(tmp.path().join("a.png")).expect("png"));
+    let o = render(&["--markers", "poll,l_tuber_coxe"], "bad.png");
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("`l_tuber_coxe`") && err.contains("did you mean `l_tuber_coxae`"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("bad.png").exists());
+    let o = render(&["--markers", " , "], "none.png");
+    assert!(stderr(&o).contains("no marker ids"), "{}", stderr(&o));
+}

@@ -116,7 +116,7 @@ pub struct InfoArgs {
 pub struct RenderArgs {
     /// The model, a GLB written by canter.
     pub model: PathBuf,
-    /// side, front, top or three-quarter.
+    /// side (the horse's left), right, front, top or three-quarter.
     #[arg(long, default_value = "side")]
     pub view: String,
     /// Comma-separated layers: skin, bones, muscles, tissue, markers, features, zones, segments.
@@ -134,4 +134,11 @@ pub struct RenderArgs {
     /// A caption drawn in the corner.
     #[arg(long)]
     pub caption: Option<String>,
+    /// Comma-separated marker ids to highlight: only these markers are drawn, larger, in
+    /// yellow, over the model and labelled with their ids (instead of the markers layer).
+    #[arg(long)]
+    pub markers: Option<String>,
+    /// Frame the highlighted markers instead of the whole model.
+    #[arg(long, requires = "markers")]
+    pub zoom: bool,
 }

@@ -1,9 +1,10 @@
-//! Orthographic cameras for the four fixed views and automatic framing.
+//! Orthographic cameras for the five fixed views and automatic framing.
 //!
 //! Every view is an orthonormal basis (`right`, `up`, `forward`) in the world frame
 //! (+Y up, +Z toward the horse's head, +X to the horse's left). [`Frame::fit`] measures
 //! the scene in that basis and picks a uniform scale (no stretching) so the scene's
-//! projected bounding box fills the image less a 5% margin on every side. Depth is
+//! projected bounding box, or that of the focus points when there are some, fills the
+//! image less a 5% margin on every side. Depth is
 //! normalised to `0.0` (nearest) ..= `1.0` (farthest) over the scene so the f32 z-buffer
 //! keeps its precision whatever the model's size.
 
@@ -13,6 +14,12 @@ use super::{Scene, View};
 
 /// Fraction of the image left empty on each side when auto-framing.
 pub(super) const MARGIN: f64 = 0.05;
+/// Padding added on each side of the focus points' box, as a fraction of its larger
+/// extent: room for the markers' labels.
+const FOCUS_PAD: f64 = 0.2;
+/// Smallest extent of the focused box, as a fraction of the scene's larger extent, so
+/// one or two close points still show what is around them.
+const FOCUS_MIN: f64 = 0.4;
 
 /// Camera orientation: where image right and up point in the world, and the viewing
 /// direction (from the camera into the scene).
@@ -60,9 +67,12 @@ pub(super) const THREE_QUARTER_PITCH_DEG: f64 = 20.0;
 ///   is -X, so the horse's left is on the image's left, as on a map.
 /// * ThreeQuarter: the side camera swung 35 degrees about +Y toward the head, then raised
 ///   to look down 20 degrees: it sits front-left-above the horse.
+/// * Right: camera on -X looking toward +X, up +Y; image right is +Z, so the head is on
+///   the right and the horse's right flank faces the viewer.
 pub(super) fn basis(view: View) -> Basis {
     match view {
         View::Side => Basis::look(DVec3::NEG_X, DVec3::Y),
+        View::Right => Basis::look(DVec3::X, DVec3::Y),
         View::Front => Basis::look(DVec3::NEG_Z, DVec3::Y),
         View::Top => Basis::look(DVec3::NEG_Y, DVec3::Z),
         View::ThreeQuarter => {
@@ -191,6 +201,9 @@ fn for_each_drawn_position(scene: &Scene, mut f: impl FnMut(DVec3)) {
 impl Frame {
     /// Fits the scene into a `width` x `height` pixel image for the given view, leaving
     /// the top `top_reserved` pixels (for a caption; at most half the height) free.
+    /// When `focus` holds finite points, their box (padded by [`FOCUS_PAD`], at least
+    /// [`FOCUS_MIN`] of the scene across) is framed instead; depth still spans the
+    /// whole scene.
     ///
     /// Returns `None` when nothing drawable is in the scene or its extent cannot be
     /// represented (for example coordinates so large that the extent overflows).
@@ -200,6 +213,7 @@ impl Frame {
         width: usize,
         height: usize,
         top_reserved: f64,
+        focus: &[DVec3],
     ) -> Option<Frame> {
         let basis = basis(view);
         let mut cam = Bounds::empty();
@@ -222,7 +236,22 @@ impl Frame {
         };
         let (w, h) = (width as f64, height as f64 - top);
         let usable = 1.0 - 2.0 * MARGIN;
-        let ext = cam.max - cam.min;
+        let (mut lo, mut hi) = (cam.min, cam.max);
+        let mut shown = Bounds::empty();
+        for p in focus.iter().filter(|p| p.is_finite()) {
+            shown.add(DVec3::new(p.dot(basis.right), p.dot(basis.up), 0.0));
+        }
+        if !shown.is_empty() {
+            let scene_ext = (cam.max.x - cam.min.x).max(cam.max.y - cam.min.y);
+            let ext = shown.max - shown.min;
+            let pad = FOCUS_PAD * ext.x.max(ext.y);
+            let centre = (shown.min + shown.max) * 0.5;
+            let half =
+                (ext * 0.5 + DVec3::splat(pad)).max(DVec3::splat(0.5 * FOCUS_MIN * scene_ext));
+            lo = DVec3::new(centre.x - half.x, centre.y - half.y, cam.min.z);
+            hi = DVec3::new(centre.x + half.x, centre.y + half.y, cam.max.z);
+        }
+        let ext = hi - lo;
         let fit_x = if ext.x > 0.0 {
             usable * w / ext.x
         } else {
@@ -249,8 +278,8 @@ impl Frame {
         };
         let frame = Frame {
             basis,
-            cx: cam.min.x * 0.5 + cam.max.x * 0.5,
-            cy: cam.min.y * 0.5 + cam.max.y * 0.5,
+            cx: lo.x * 0.5 + hi.x * 0.5,
+            cy: lo.y * 0.5 + hi.y * 0.5,
             scale,
             ox: w * 0.5,
             oy: top + h * 0.5,
@@ -323,6 +352,36 @@ mod tests {
         assert!((eye.y.asin().to_degrees() - 20.0).abs() < 1e-9);
         assert!((eye.z.atan2(eye.x).to_degrees() - 35.0).abs() < 1e-9);
         assert!(tq.up.y > 0.0);
+        let right = basis(View::Right);
+        assert!(close(right.forward, DVec3::X));
+        assert!(close(right.right, DVec3::Z), "head (+Z) on image right");
+    }
+
+    #[test]
+    fn focus_frames_the_points_padded_and_keeps_the_scene_depth() {
+        let pt = |x, y, z| ScenePoint {
+            position: DVec3::new(x, y, z),
+            ..ScenePoint::default()
+        };
+        let scene = Scene {
+            points: vec![pt(-1.0, 0.0, -5.0), pt(1.0, 2.0, 5.0)],
+            ..Scene::default()
+        };
+        let whole = Frame::fit(&scene, View::Side, 1000, 1000, 0.0, &[]).expect("frame");
+        // Two points 4 m apart (side view: along z), padded 20% each side: 5.6 m.
+        let focus = [DVec3::new(0.0, 1.0, 0.0), DVec3::new(0.0, 1.0, 4.0)];
+        let f = Frame::fit(&scene, View::Side, 1000, 1000, 0.0, &focus).expect("frame");
+        assert!((f.scale - 900.0 / 5.6).abs() < 1e-9, "{}", f.scale);
+        let mid = f.project(DVec3::new(0.0, 1.0, 2.0)).expect("finite");
+        assert!((mid.x - 500.0).abs() < 1e-9 && (mid.y - 500.0).abs() < 1e-9);
+        assert_eq!((f.dmin, f.inv_drange), (whole.dmin, whole.inv_drange));
+        // One point: at least 40% of the scene's 10 m extent across.
+        let f = Frame::fit(&scene, View::Side, 1000, 1000, 0.0, &focus[..1]).expect("frame");
+        assert!((f.scale - 900.0 / 4.0).abs() < 1e-9, "{}", f.scale);
+        // Non-finite focus points are ignored.
+        let nan = [DVec3::splat(f64::NAN)];
+        let f = Frame::fit(&scene, View::Side, 1000, 1000, 0.0, &nan).expect("frame");
+        assert_eq!(f, whole);
     }
 
     #[test]
@@ -340,23 +399,23 @@ mod tests {
             ],
             ..Scene::default()
         };
-        let f = Frame::fit(&scene, View::Side, 1000, 1000, 0.0).expect("frame");
+        let f = Frame::fit(&scene, View::Side, 1000, 1000, 0.0, &[]).expect("frame");
         // 4 m wide limits the scale: 900 px / 4 m.
         assert!((f.scale - 225.0).abs() < 1e-9);
         let head = f.project(DVec3::new(0.0, 0.0, 2.0)).expect("finite");
         assert!((head.x - 50.0).abs() < 1e-9 && (head.y - 612.5).abs() < 1e-9);
         assert_eq!(head.z, 0.0);
         // Reserving a top band moves the frame down and shrinks it to fit below.
-        let f = Frame::fit(&scene, View::Side, 1000, 1000, 200.0).expect("frame");
+        let f = Frame::fit(&scene, View::Side, 1000, 1000, 200.0, &[]).expect("frame");
         assert!((f.scale - 225.0).abs() < 1e-9, "width still limits");
         assert!((f.oy - 600.0).abs() < 1e-9);
-        let f = Frame::fit(&scene, View::Side, 1000, 100, 1e9).expect("frame");
+        let f = Frame::fit(&scene, View::Side, 1000, 100, 1e9, &[]).expect("frame");
         assert!((f.oy - 75.0).abs() < 1e-9 && (f.scale - 45.0).abs() < 1e-9);
     }
 
     #[test]
     fn fit_ignores_bad_geometry_and_handles_empty() {
-        assert!(Frame::fit(&Scene::default(), View::Front, 100, 100, 0.0).is_none());
+        assert!(Frame::fit(&Scene::default(), View::Front, 100, 100, 0.0, &[]).is_none());
         let scene = Scene {
             meshes: vec![SceneMesh {
                 positions: vec![
@@ -373,7 +432,7 @@ mod tests {
             }],
             ..Scene::default()
         };
-        let f = Frame::fit(&scene, View::Front, 100, 100, 0.0).expect("frame");
+        let f = Frame::fit(&scene, View::Front, 100, 100, 0.0, &[]).expect("frame");
         assert!((f.scale - 90.0).abs() < 1e-9);
         let huge = Scene {
             points: vec![
@@ -388,6 +447,6 @@ mod tests {
             ],
             ..Scene::default()
         };
-        assert!(Frame::fit(&huge, View::ThreeQuarter, 100, 100, 0.0).is_none());
+        assert!(Frame::fit(&huge, View::ThreeQuarter, 100, 100, 0.0, &[]).is_none());
     }
 }

@@ -1,5 +1,6 @@
 //! A built-in 5x7 bitmap font (printable ASCII, with two-row descenders for
-//! g, j, p, q, y and the comma family) and the caption box drawn on the final image.
+//! g, j, p, q, y and the comma family), and the caption box and point labels drawn on
+//! the final image.
 //!
 //! Glyphs are stored row by row, top first; bit 4 of each row is the leftmost column.
 //! Each glyph cell is 6 x 10 font pixels (one column and one row of spacing) and is
@@ -252,6 +253,146 @@ pub(super) fn draw_caption(img: &mut Image, text: &str) {
     }
 }
 
+/// A label to place on the final image: the pixel it belongs to, how far from that
+/// pixel it must stay, and its text.
+pub(super) struct LabelSpot<'a> {
+    /// Anchor column, output pixels.
+    pub x: f64,
+    /// Anchor row, output pixels (downward).
+    pub y: f64,
+    /// Radius kept clear around the anchor (the marker disc), output pixels.
+    pub clear: f64,
+    /// The text.
+    pub text: &'a str,
+}
+
+/// Font scale for labels: two thirds of the caption's, rounded up (2x at 1000 x 625 and
+/// at 1600 x 1000).
+pub(super) fn label_scale_for(width: u32, height: u32) -> usize {
+    (scale_for(width, height) * 2).div_ceil(3)
+}
+
+/// A rectangle in output pixels: left, top, width, height.
+type Rect = (f64, f64, f64, f64);
+
+/// Area shared by two rectangles.
+fn overlap(a: Rect, b: Rect) -> f64 {
+    let w = (a.0 + a.2).min(b.0 + b.2) - a.0.max(b.0);
+    let h = (a.1 + a.3).min(b.1 + b.3) - a.1.max(b.1);
+    w.max(0.0) * h.max(0.0)
+}
+
+/// Area of `r` outside a `w` x `h` image below a `top` band.
+fn outside(r: Rect, w: f64, h: f64, top: f64) -> f64 {
+    r.2 * r.3 - overlap(r, (0.0, top, w, (h - top).max(0.0)))
+}
+
+/// Draws each label on a light panel beside its anchor: at the first place, trying
+/// eight directions at growing distances, where it overlaps no label already placed, no
+/// anchor's clear disc and nothing outside the image or in the top `band` rows (the
+/// caption's); failing that, where it overlaps least. A label set away from its first
+/// ring of places gets a thin leader line to its anchor.
+pub(super) fn draw_labels(img: &mut Image, spots: &[LabelSpot], band: usize) {
+    let (w, h) = (img.width as usize, img.height as usize);
+    if img.rgb.len() < w * h * 3 {
+        return;
+    }
+    let s = label_scale_for(img.width, img.height);
+    let pad = s as f64;
+    let discs: Vec<Rect> = spots
+        .iter()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .map(|p| (p.x - p.clear, p.y - p.clear, 2.0 * p.clear, 2.0 * p.clear))
+        .collect();
+    let mut placed: Vec<Rect> = Vec::new();
+    let ink_color = [24, 28, 36];
+    for spot in spots {
+        let text: Vec<char> = spot.text.chars().filter(|c| !c.is_control()).collect();
+        if text.is_empty() || !(spot.x.is_finite() && spot.y.is_finite()) {
+            continue;
+        }
+        let pw = (text.len() * ADVANCE * s - s) as f64 + 2.0 * pad;
+        let ph = (GLYPH_H * s) as f64 + 2.0 * pad;
+        let cost = |r: Rect| {
+            // Keep a font pixel of space to the other labels and discs.
+            let g = s as f64;
+            let near = (r.0 - g, r.1 - g, r.2 + 2.0 * g, r.3 + 2.0 * g);
+            let covered: f64 = discs.iter().chain(&placed).map(|d| overlap(near, *d)).sum();
+            covered + outside(r, w as f64, h as f64, band as f64)
+        };
+        let mut best: Option<(f64, Rect, usize)> = None;
+        'rings: for ring in 0..8 {
+            let d = spot.clear + 2.0 * s as f64 + 1.0 + ring as f64 * ph;
+            let diag = d * std::f64::consts::FRAC_1_SQRT_2;
+            let (x, y) = (spot.x, spot.y);
+            let candidates = [
+                (x + d, y - ph / 2.0),
+                (x - d - pw, y - ph / 2.0),
+                (x + diag, y - diag - ph),
+                (x + diag, y + diag),
+                (x - diag - pw, y - diag - ph),
+                (x - diag - pw, y + diag),
+                (x - pw / 2.0, y - d - ph),
+                (x - pw / 2.0, y + d),
+            ];
+            for (cx, cy) in candidates {
+                let r = (cx.round(), cy.round(), pw, ph);
+                let c = cost(r);
+                if best.is_none_or(|(b, _, _)| c < b) {
+                    best = Some((c, r, ring));
+                }
+                if c == 0.0 {
+                    break 'rings;
+                }
+            }
+        }
+        let Some((_, r, ring)) = best else {
+            continue;
+        };
+        placed.push(r);
+        if ring > 0 {
+            // Leader from the anchor's disc edge to the panel's nearest point.
+            let (tx, ty) = (spot.x.clamp(r.0, r.0 + r.2), spot.y.clamp(r.1, r.1 + r.3));
+            let (dx, dy) = (tx - spot.x, ty - spot.y);
+            let len = (dx * dx + dy * dy).sqrt();
+            let steps = (2.0 * len).ceil() as usize;
+            let lw = s.div_ceil(2);
+            for k in 0..=steps {
+                let t = k as f64 / steps.max(1) as f64;
+                if t * len < spot.clear {
+                    continue;
+                }
+                let (px, py) = (spot.x + t * dx, spot.y + t * dy);
+                if px >= 0.0 && py >= 0.0 {
+                    fill_rect(img, px as usize, py as usize, lw, lw, ink_color, 0.8);
+                }
+            }
+        }
+        draw_label(img, r, pad, s, &text, ink_color);
+    }
+}
+
+/// Draws a label's panel `r` and its text, clipped to the image.
+fn draw_label(img: &mut Image, r: Rect, pad: f64, s: usize, text: &[char], ink_color: [u8; 3]) {
+    let x0 = r.0.max(0.0) as usize;
+    let y0 = r.1.max(0.0) as usize;
+    let x1 = (r.0 + r.2).max(0.0) as usize;
+    let y1 = (r.1 + r.3).max(0.0) as usize;
+    fill_rect(img, x0, y0, x1 - x0, y1 - y0, [250, 250, 252], 0.8);
+    for (ci, &c) in text.iter().enumerate() {
+        let left = r.0 + pad + (ci * ADVANCE * s) as f64;
+        let g = glyph(c);
+        for row in 0..GLYPH_H {
+            for col in 0..GLYPH_W {
+                let (px, py) = (left + (col * s) as f64, r.1 + pad + (row * s) as f64);
+                if ink(g, col, row) && px >= 0.0 && py >= 0.0 {
+                    fill_rect(img, px as usize, py as usize, s, s, ink_color, 1.0);
+                }
+            }
+        }
+    }
+}
+
 /// Blends a solid colour over an axis-aligned rectangle, clipped to the image.
 fn fill_rect(
     img: &mut Image,
@@ -333,6 +474,60 @@ mod tests {
             rgb: Vec::new(),
         };
         draw_caption(&mut empty, "x");
+    }
+
+    #[test]
+    fn labels_avoid_each_other_and_the_points_and_stay_inside() {
+        let mut img = Image {
+            width: 400,
+            height: 250,
+            rgb: vec![128; 400 * 250 * 3],
+        };
+        let spot = |x, y, text| LabelSpot {
+            x,
+            y,
+            clear: 8.0,
+            text,
+        };
+        // Two points close together and one at the right edge.
+        let spots = [
+            spot(200.0, 120.0, "poll"),
+            spot(200.0, 132.0, "l_ear_base"),
+            spot(396.0, 120.0, "edge"),
+        ];
+        draw_labels(&mut img, &spots, 40);
+        let ink = [24, 28, 36];
+        let inked: Vec<(u32, u32)> = (0..img.height)
+            .flat_map(|y| (0..img.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.pixel(x, y) == ink)
+            .collect();
+        assert!(inked.len() > 100);
+        // No ink on the points' discs or in the caption band.
+        for s in &spots {
+            assert!(
+                !inked
+                    .iter()
+                    .any(|&(x, y)| (f64::from(x) - s.x).hypot(f64::from(y) - s.y) < s.clear),
+                "{} covered",
+                s.text
+            );
+        }
+        assert!(inked.iter().all(|&(_, y)| y >= 40));
+        // The edge label went left of its point.
+        assert!(
+            inked
+                .iter()
+                .any(|&(x, y)| x > 300 && x < 388 && y > 100 && y < 140)
+        );
+        // Empty and tiny images are left alone.
+        let mut empty = Image {
+            width: 0,
+            height: 0,
+            rgb: Vec::new(),
+        };
+        draw_labels(&mut empty, &spots, 0);
+        assert_eq!(label_scale_for(1000, 625), 2);
+        assert_eq!(label_scale_for(1600, 1000), 2);
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The faint ground cue at world y = 0, painted onto the background before any
 //! geometry so models occlude it.
 //!
-//! * Side and Front see the ground plane edge-on: a thin dark line across the image at
+//! * Side, Right and Front see the ground plane edge-on: a thin dark line across the image at
 //!   y = 0, a soft band fading out below it, and a contact shadow under the model's
 //!   horizontal extent.
 //! * ThreeQuarter looks down on the plane: a soft-edged floor patch around the model's
@@ -26,7 +26,7 @@ fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
 /// Paints the ground cue for `view` into `target`; `ss` is the supersampling factor.
 pub(super) fn draw(target: &mut Target, frame: &Frame, view: View, ss: f64, lut: &ColorLut) {
     match view {
-        View::Side | View::Front => edge_on(target, frame, ss, lut),
+        View::Side | View::Right | View::Front => edge_on(target, frame, ss, lut),
         View::ThreeQuarter => from_above(target, frame, ss, lut),
         View::Top => {}
     }
@@ -39,7 +39,7 @@ fn darken(target: &mut Target, i: usize, alpha: f64, lut: &ColorLut) {
     }
 }
 
-/// Side and Front: line, band and contact shadow along the ground row.
+/// Side, Right and Front: line, band and contact shadow along the ground row.
 fn edge_on(target: &mut Target, frame: &Frame, ss: f64, lut: &ColorLut) {
     let Some(origin) = frame.project(DVec3::ZERO) else {
         return;
@@ -180,7 +180,7 @@ mod tests {
     #[test]
     fn side_ground_line_sits_at_y_zero() {
         let scene = two_point_scene();
-        let frame = Frame::fit(&scene, View::Side, 200, 100, 0.0).expect("frame");
+        let frame = Frame::fit(&scene, View::Side, 200, 100, 0.0, &[]).expect("frame");
         let mut t = Target::new(200, 100, [200, 200, 200]);
         draw(&mut t, &frame, View::Side, 1.0, &ColorLut::new());
         let row = frame.project(DVec3::ZERO).expect("finite").y as usize;
@@ -201,13 +201,13 @@ mod tests {
     fn three_quarter_shadow_is_under_the_model_and_top_draws_nothing() {
         let scene = two_point_scene();
         let lut = ColorLut::new();
-        let frame = Frame::fit(&scene, View::ThreeQuarter, 200, 200, 0.0).expect("frame");
+        let frame = Frame::fit(&scene, View::ThreeQuarter, 200, 200, 0.0, &[]).expect("frame");
         let mut t = Target::new(200, 200, [200, 200, 200]);
         draw(&mut t, &frame, View::ThreeQuarter, 1.0, &lut);
         let c = frame.project(DVec3::ZERO).expect("finite");
         assert!(t.color[c.y as usize * 200 + c.x as usize][0] < 180);
         assert_eq!(t.color[0], [200, 200, 200]);
-        let frame = Frame::fit(&scene, View::Top, 50, 50, 0.0).expect("frame");
+        let frame = Frame::fit(&scene, View::Top, 50, 50, 0.0, &[]).expect("frame");
         let mut t = Target::new(50, 50, [200, 200, 200]);
         draw(&mut t, &frame, View::Top, 1.0, &lut);
         assert!(t.color.iter().all(|&c| c == [200, 200, 200]));

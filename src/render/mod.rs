@@ -6,7 +6,7 @@
 //! [`Image::to_png`]'s bytes wherever you like (this module does no file IO).
 //!
 //! ```ignore
-//! let scene = Scene { meshes: vec![skin], points: vec![], polylines: vec![] };
+//! let scene = Scene { meshes: vec![skin], ..Default::default() };
 //! let image = render(&scene, &RenderOptions { view: View::ThreeQuarter, ..Default::default() });
 //! std::fs::write("horse.png", image.to_png()?)?;
 //! ```
@@ -15,7 +15,8 @@
 //! World frame as in glTF: +Y up, +Z toward the horse's head, +X to the horse's left,
 //! metres, ground at y = 0. Cameras are orthographic and auto-framed: the projected
 //! bounding box of everything drawn fills the image less a 5% margin on each side, with
-//! the aspect ratio kept. A caption's band at the top is left out of the framing area so
+//! the aspect ratio kept, unless [`RenderOptions::focus`] names the points to frame
+//! instead. A caption's band at the top is left out of the framing area so
 //! the caption never covers the model. See [`View`] for each camera.
 //!
 //! # Pipeline
@@ -30,7 +31,7 @@
 //!    over the image.
 //! 5. `on_top` polylines, then `on_top` points, ignoring depth.
 //! 6. Box-filter downsampling of the supersampled image (in linear light), then the
-//!    caption at output resolution.
+//!    labels and the caption at output resolution.
 //!
 //! Bad input never panics: triangles with out-of-range indices, non-finite or
 //! coincident vertices, non-finite points and non-positive sizes are skipped.
@@ -67,6 +68,8 @@ pub struct Scene {
     pub points: Vec<ScenePoint>,
     /// Thick lines, for axes, outlines or skeleton bones.
     pub polylines: Vec<ScenePolyline>,
+    /// Text tags beside points, such as marker ids.
+    pub labels: Vec<SceneLabel>,
 }
 
 /// An indexed triangle mesh with its colouring, shading and opacity.
@@ -172,6 +175,20 @@ impl Default for ScenePolyline {
     }
 }
 
+/// A short text tag beside a world point (a marker's id), drawn over everything at
+/// output resolution in small dark letters on a light panel. It is put beside the point
+/// where it overlaps no other label, label's point or the caption, moved farther out
+/// with a thin leader line when the near places are taken. Labels are not framed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SceneLabel {
+    /// The point labelled, metres (world frame); a non-finite point is not labelled.
+    pub anchor: DVec3,
+    /// The text (printable ASCII; other characters show as `?`).
+    pub text: String,
+    /// Radius kept clear around the anchor, output pixels: the marker's radius.
+    pub clear_px: f64,
+}
+
 /// The fixed orthographic cameras.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum View {
@@ -188,13 +205,22 @@ pub enum View {
     /// The side camera swung 35 degrees about +Y toward the head, then tilted to look
     /// down 20 degrees: from front-left-above.
     ThreeQuarter,
+    /// Camera on -X looking toward +X, up +Y: the horse's right side, head on the
+    /// image's right (the side view from the other side).
+    Right,
 }
 
 impl View {
     /// Every view, in the order of [`View::NAMES`].
-    pub const ALL: [View; 4] = [View::Side, View::Front, View::Top, View::ThreeQuarter];
+    pub const ALL: [View; 5] = [
+        View::Side,
+        View::Front,
+        View::Top,
+        View::ThreeQuarter,
+        View::Right,
+    ];
     /// The names accepted by [`View::from_str`] (and printed by `Display`).
-    pub const NAMES: [&'static str; 4] = ["side", "front", "top", "three-quarter"];
+    pub const NAMES: [&'static str; 5] = ["side", "front", "top", "three-quarter", "right"];
 
     /// The view's canonical lowercase name, e.g. `"three-quarter"`.
     pub fn name(self) -> &'static str {
@@ -203,6 +229,7 @@ impl View {
             View::Front => Self::NAMES[1],
             View::Top => Self::NAMES[2],
             View::ThreeQuarter => Self::NAMES[3],
+            View::Right => Self::NAMES[4],
         }
     }
 }
@@ -247,14 +274,17 @@ pub struct RenderOptions {
     /// Text drawn in the top-left corner (printable ASCII; `\n` breaks lines; long
     /// lines wrap; other characters show as `?`). The model is framed below it.
     pub caption: Option<String>,
-    /// Draw a faint ground line and contact shadow at y = 0 (Side, Front and
-    /// ThreeQuarter only).
+    /// Draw a faint ground line and contact shadow at y = 0 (all views but Top).
     pub ground: bool,
+    /// World points to frame instead of the whole scene (empty: the whole scene). The
+    /// camera fits their bounding box, padded and at least two fifths of the scene across,
+    /// so a few markers fill the image and the rest of the scene is cropped.
+    pub focus: Vec<DVec3>,
 }
 
 impl Default for RenderOptions {
     /// 1600 x 1000, side view, light grey-blue background, 2x supersampling, no caption,
-    /// ground on.
+    /// ground on, the whole scene framed.
     fn default() -> RenderOptions {
         RenderOptions {
             width: 1600,
@@ -264,6 +294,7 @@ impl Default for RenderOptions {
             supersample: 2,
             caption: None,
             ground: true,
+            focus: Vec::new(),
         }
     }
 }
@@ -382,14 +413,16 @@ pub fn render(scene: &Scene, options: &RenderOptions) -> Image {
     let lut = ColorLut::new();
     let mut target = Target::new(tw, th, options.background);
     let caption = options.caption.as_deref().unwrap_or("");
-    let reserved = (font::caption_band(width, height, caption) * ss) as f64;
-    if let Some(frame) = Frame::fit(scene, options.view, tw, th, reserved) {
+    let band = font::caption_band(width, height, caption);
+    let reserved = (band * ss) as f64;
+    let frame = Frame::fit(scene, options.view, tw, th, reserved, &options.focus);
+    if let Some(frame) = &frame {
         if options.ground {
-            ground::draw(&mut target, &frame, options.view, ss as f64, &lut);
+            ground::draw(&mut target, frame, options.view, ss as f64, &lut);
         }
         let light = Lighting::standard();
         let ctx = Ctx {
-            frame: &frame,
+            frame,
             lut: &lut,
             light: &light,
             ss: ss as f64,
@@ -397,6 +430,22 @@ pub fn render(scene: &Scene, options: &RenderOptions) -> Image {
         draw_scene(scene, &ctx, &mut target);
     }
     let mut image = raster::downsample(&target, ss, &lut);
+    if let Some(frame) = &frame {
+        let spots: Vec<font::LabelSpot> = scene
+            .labels
+            .iter()
+            .filter_map(|l| {
+                let p = frame.project(l.anchor)?;
+                Some(font::LabelSpot {
+                    x: p.x / ss as f64,
+                    y: p.y / ss as f64,
+                    clear: l.clear_px.clamp(0.0, f64::from(MAX_DIMENSION)),
+                    text: &l.text,
+                })
+            })
+            .collect();
+        font::draw_labels(&mut image, &spots, band);
+    }
     font::draw_caption(&mut image, caption);
     image
 }
@@ -475,6 +524,7 @@ mod tests {
             supersample: 1,
             caption: None,
             ground: false,
+            focus: Vec::new(),
         }
     }
 
@@ -616,6 +666,53 @@ mod tests {
             find(View::ThreeQuarter, [255, 0, 0]).0 < 50,
             "3/4: head toward the left"
         );
+        assert!(
+            find(View::Right, [255, 0, 0]).0 > 90,
+            "right: head on the right"
+        );
+    }
+
+    #[test]
+    fn labels_draw_beside_their_point_and_focus_zooms_in() {
+        let body = cuboid(
+            DVec3::new(-0.3, 0.0, -1.0),
+            DVec3::new(0.3, 1.0, 1.0),
+            [90; 3],
+        );
+        let at = DVec3::new(0.3, 0.5, 0.0);
+        let mut scene = scene_of(vec![body]);
+        scene.points.push(ScenePoint {
+            position: at,
+            color: [255, 0, 0],
+            radius_px: 4.0,
+            on_top: true,
+        });
+        let plain = render(&scene, &opts(200, 120, View::Side));
+        scene.labels.push(SceneLabel {
+            anchor: at,
+            text: "withers".into(),
+            clear_px: 4.0,
+        });
+        let labelled = render(&scene, &opts(200, 120, View::Side));
+        // Dark ink appears right of the marker (at the image centre), nowhere left of it.
+        let ink = |img: &Image, xs: std::ops::Range<u32>| {
+            xs.flat_map(|x| (0..img.height).map(move |y| (x, y)))
+                .filter(|&(x, y)| img.pixel(x, y) == [24, 28, 36])
+                .count()
+        };
+        assert!(ink(&labelled, 100..200) > 20);
+        assert_eq!(ink(&labelled, 0..95), 0);
+        assert_eq!(ink(&plain, 0..200), 0);
+        assert_eq!(labelled.pixel(100, 60), [255, 0, 0], "the marker stays");
+        // Focusing on the one point frames two fifths of the scene around it: the body
+        // (2 m long) overflows the image and the marker stays centred.
+        let mut o = opts(200, 120, View::Side);
+        o.focus = vec![at];
+        let zoomed = render(&scene, &o);
+        assert_eq!(zoomed.pixel(100, 60), [255, 0, 0]);
+        assert_ne!(zoomed.pixel(2, 60), BG, "body reaches the left edge");
+        assert_ne!(zoomed.pixel(197, 60), BG, "and the right edge");
+        assert_eq!(plain.pixel(2, 60), BG);
     }
 
     #[test]
@@ -911,6 +1008,19 @@ mod tests {
                     width_px: f64::INFINITY,
                     ..ScenePolyline::default()
                 },
+            ],
+            labels: vec![
+                SceneLabel {
+                    anchor: nan,
+                    text: "nan".into(),
+                    clear_px: 4.0,
+                },
+                SceneLabel {
+                    anchor: DVec3::ONE,
+                    text: "a label far too long for a tiny image \u{e9}\n".into(),
+                    clear_px: f64::INFINITY,
+                },
+                SceneLabel::default(),
             ],
         };
         for view in View::ALL {
