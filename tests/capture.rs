@@ -166,6 +166,12 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
         }
     }
     t.wait_for("45/89", Duration::from_secs(5));
+    // The cable pulled (D, emulated arm only): capture pauses with a clear message and
+    // resumes by itself when the arm is back.
+    t.keys(&["D"]);
+    t.wait_for("DISCONNECTED", Duration::from_secs(5));
+    t.wait_for("arm back", Duration::from_secs(10));
+    assert_eq!(journal_count(&session, "capture"), 45);
     // SIGKILL in the middle: nothing shown as taken is lost.
     let pid = t.pid();
     let ok = Command::new("kill")

@@ -48,6 +48,8 @@ pub enum SourceCommand {
     Press,
     /// (Emulated arm) move the arm's base to reach the current marker.
     MoveBase,
+    /// (Emulated arm) pull the cable for this long, to practise a disconnect.
+    Unplug(Duration),
     /// Stop.
     Quit,
 }
@@ -82,12 +84,23 @@ struct Notify<T: Transport> {
     tx: Sender<SourceEvent>,
 }
 
+impl<T: Transport> Notify<T> {
+    fn watch<R>(&self, r: Result<R, TransportError>) -> Result<R, TransportError> {
+        if let Err(e @ TransportError::Disconnected { .. }) = &r {
+            let _ = self.tx.send(SourceEvent::Disconnected(e.to_string()));
+        }
+        r
+    }
+}
+
 impl<T: Transport> Transport for Notify<T> {
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        self.inner.write_all(bytes)
+        let r = self.inner.write_all(bytes);
+        self.watch(r)
     }
     fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
-        self.inner.read(buf, timeout)
+        let r = self.inner.read(buf, timeout);
+        self.watch(r)
     }
     fn flush_input(&mut self) -> Result<(), TransportError> {
         self.inner.flush_input()
@@ -103,9 +116,6 @@ impl<T: Transport> Transport for Notify<T> {
     }
     fn event(&mut self, event: &Event) {
         match event {
-            Event::Disconnect(why) => {
-                let _ = self.tx.send(SourceEvent::Disconnected(why.clone()));
-            }
             Event::Reconnect => {
                 let _ = self.tx.send(SourceEvent::Reconnected);
             }
@@ -315,6 +325,9 @@ pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) ->
                         base = c - DVec3::new(300.0, 0.0, 0.0);
                         reach(&ctl, aim, nudge, base, tx, &current);
                     }
+                }
+                SourceCommand::Unplug(d) => {
+                    ctl.inject(crate::digitizer::emulator::Fault::Disconnect { down_for: *d })
                 }
                 SourceCommand::Quit => {}
             },

@@ -364,6 +364,11 @@ impl App {
                 self.record(Entry::RebaseCancelled)?;
                 self.say("re-basing cancelled".into(), false);
             }
+            KeyCode::Char('D') if matches!(self.spec, SourceSpec::Emulate { .. }) => {
+                if let Some(s) = &self.source {
+                    s.send(SourceCommand::Unplug(Duration::from_millis(1500)));
+                }
+            }
             KeyCode::Char(c @ ('x' | 'X' | 'y' | 'Y' | 'z' | 'Z'))
                 if matches!(self.spec, SourceSpec::Emulate { .. }) =>
             {
