@@ -115,11 +115,8 @@ impl<T: Transport> Transport for Notify<T> {
         self.inner.now()
     }
     fn event(&mut self, event: &Event) {
-        match event {
-            Event::Reconnect => {
-                let _ = self.tx.send(SourceEvent::Reconnected);
-            }
-            _ => {}
+        if *event == Event::Reconnect {
+            let _ = self.tx.send(SourceEvent::Reconnected);
         }
         self.inner.event(event)
     }
