@@ -61,16 +61,14 @@ pub struct ComponentMorph {
     pub scales: Vec<AppliedScale>,
 }
 
-/// Markers the morph cannot do without: the hooves (ground and heading) and the pelvis
-/// (root frame, §3.2).
-pub const REQUIRED: [&str; 7] = [
-    "l_fore_toe",
-    "r_fore_toe",
-    "l_hind_toe",
-    "r_hind_toe",
-    "l_tuber_coxae",
-    "r_tuber_coxae",
-    "tail_base",
+/// Markers the morph cannot do without, one of each group: a fore and a hind hoof (ground
+/// and heading), a tuber coxae and the tail base (root frame, §3.2). A missing twin is
+/// estimated from the one taken, so half a horse, one side digitized, already morphs.
+pub const REQUIRED: [&[&str]; 4] = [
+    &["l_fore_toe", "r_fore_toe"],
+    &["l_hind_toe", "r_hind_toe"],
+    &["l_tuber_coxae", "r_tuber_coxae"],
+    &["tail_base"],
 ];
 
 /// Morphs `canonical`'s components to a target given by its markers (digitizer frame,
@@ -81,10 +79,12 @@ pub fn from_markers(
 ) -> Result<ComponentMorph, MorphError> {
     let ids = crate::protocol::markers();
     let taken = target.iter().filter(|p| p.is_some()).count();
+    let has =
+        |id: &&str| align::index(id).is_some_and(|i| target.get(i).copied().flatten().is_some());
     let missing: Vec<String> = REQUIRED
         .iter()
-        .filter(|id| align::index(id).is_none_or(|i| target.get(i).copied().flatten().is_none()))
-        .map(|s| s.to_string())
+        .filter(|group| !group.iter().any(has))
+        .map(|group| group.join(" or "))
         .collect();
     const NEED: usize = 12;
     if taken < NEED || !missing.is_empty() || target.len() != ids.len() {
