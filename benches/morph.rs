@@ -29,6 +29,16 @@ fn morph(c: &mut Criterion) {
     g.bench_function("components_from_tape", |b| {
         b.iter(|| canter::morph::from_tape(&canonical, &tape).expect("morph"))
     });
+    // The capture screen's check of a new point against the others (it must show CHECK
+    // within 100 ms of the pedal): the 89th marker against 88, the costliest case.
+    let pts_mm: Vec<Option<DVec3>> = s.markers.iter().map(|p| Some(*p * 1e3)).collect();
+    let last = pts_mm.len() - 1;
+    let p = s.markers[last] * 1e3;
+    g.bench_function("capture_check_89th", |b| {
+        b.iter(|| {
+            canter::capture::predict::check(&canonical, &pts_mm, &[], last, p).expect("check")
+        })
+    });
     g.finish();
 }
 
