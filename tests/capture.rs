@@ -297,3 +297,43 @@ fn capture_without_a_terminal_says_so_instead_of_panicking() {
     let o = canter(tmp.path(), &["capture", "--session", "empty"]);
     assert_eq!(o.status.code(), Some(1));
 }
+
+#[test]
+fn points_typed_by_the_arms_own_software_into_a_file_are_captured() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let o = canter(
+        d,
+        &[
+            "synth", "--preset", "pony", "--seed", "4", "--scale", "0.111", "--out", "t",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    // MicroScribe Utility Software lines, `x,y,z` in millimetres, one per pedal press.
+    let csv = std::fs::read_to_string(d.join("t/markers.csv")).expect("markers");
+    let lines: String = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            format!("{},{},{}\n", f[1], f[2], f[3])
+        })
+        .collect();
+    std::fs::write(d.join("points.txt"), lines).expect("write");
+    let session = d.join("s");
+    let Some(t) = capture_in_tmux("ascii", d, &session, "--ascii points.txt --unit mm") else {
+        return;
+    };
+    t.wait_for("89/89", Duration::from_secs(30));
+    t.wait_for("wrote markers", Duration::from_secs(60));
+    assert_eq!(journal_count(&session, "capture"), 89);
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(session.join("report.json")).expect("report"))
+            .expect("json");
+    assert!(
+        r["rms_marker_error_pct"].as_f64().expect("rms") < 2.0,
+        "{}",
+        r["rms_marker_error_pct"]
+    );
+    t.keys(&["q"]);
+}

@@ -35,6 +35,8 @@ pub enum SourceEvent {
     Failed(String),
     /// A replayed session has no more points.
     Ended,
+    /// Something the operator should know that does not stop the source.
+    Warning(String),
 }
 
 /// What the capture loop asks of a source.
@@ -370,6 +372,108 @@ pub fn replay(points: Vec<(f64, DVec3)>, speed: f64) -> Source {
             let _ = tx.send(SourceEvent::Point(p));
         }
         let _ = tx.send(SourceEvent::Ended);
+    });
+    Source {
+        events,
+        commands,
+        handle: Some(handle),
+    }
+}
+
+/// Text formats an `--ascii` source reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TextFormat {
+    /// MicroScribe Utility Software lines (microscribe-hci.md §5.1).
+    Mus,
+    /// Polhemus FASTRAK records, output list 2,4,1 (§5.3).
+    Fastrak,
+}
+
+/// Points typed as text by another program into `path` (a file that grows, a named pipe,
+/// or `-` for standard input), one per line, in `unit`.
+pub fn ascii(path: String, unit: crate::digitizer::LengthUnit, format: TextFormat) -> Source {
+    use crate::digitizer::ascii::{FastrakReader, MusReader};
+    use std::io::Read;
+    let (tx, events) = channel();
+    let (commands, rx) = channel::<SourceCommand>();
+    let handle = std::thread::spawn(move || {
+        let mut input: Box<dyn Read> = if path == "-" {
+            Box::new(std::io::stdin())
+        } else {
+            match std::fs::File::open(&path) {
+                Ok(f) => Box::new(f),
+                Err(e) => {
+                    let _ = tx.send(SourceEvent::Failed(format!("cannot open {path}: {e}")));
+                    return;
+                }
+            }
+        };
+        let _ = tx.send(SourceEvent::Connected(format!("text points from {path}")));
+        let mut mus = MusReader::new(unit);
+        let mut ftk = match FastrakReader::try_with_items(vec![2, 4, 1], unit) {
+            Ok(r) => r,
+            Err(e) => {
+                let _ = tx.send(SourceEvent::Failed(e));
+                return;
+            }
+        };
+        let mut buf = [0u8; 4096];
+        loop {
+            if let Ok(SourceCommand::Quit) = rx.try_recv() {
+                return;
+            }
+            let n = match input.read(&mut buf) {
+                Ok(n) => n,
+                Err(e) => {
+                    let _ = tx.send(SourceEvent::Failed(format!("reading {path}: {e}")));
+                    return;
+                }
+            };
+            if n == 0 {
+                if path == "-" {
+                    mus.finish();
+                    ftk.finish();
+                } else {
+                    // A file another program is still writing: wait for more.
+                    std::thread::sleep(Duration::from_millis(100));
+                    continue;
+                }
+            }
+            mus.push(&buf[..n]);
+            ftk.push(&buf[..n]);
+            let mut points = Vec::new();
+            match format {
+                TextFormat::Mus => {
+                    while let Some(r) = mus.next() {
+                        points.push(
+                            r.map(|p| DVec3::from_array(p.tip_mm))
+                                .map_err(|e| e.to_string()),
+                        );
+                    }
+                }
+                TextFormat::Fastrak => {
+                    while let Some(r) = ftk.next() {
+                        points.push(match r {
+                            Ok(rec) => rec
+                                .position_mm
+                                .map(DVec3::from_array)
+                                .ok_or_else(|| format!("line {}: no position", rec.line)),
+                            Err(e) => Err(e.to_string()),
+                        });
+                    }
+                }
+            }
+            for p in points {
+                let _ = tx.send(match p {
+                    Ok(p) => SourceEvent::Point(p),
+                    Err(e) => SourceEvent::Warning(format!("{path}: {e} (line skipped)")),
+                });
+            }
+            if n == 0 {
+                let _ = tx.send(SourceEvent::Ended);
+                return;
+            }
+        }
     });
     Source {
         events,

@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 
 /// `canter capture`.
 #[derive(clap::Args, Debug, Clone)]
-#[command(group(clap::ArgGroup::new("source").args(["port", "emulate", "replay", "typed", "tape"])))]
+#[command(group(clap::ArgGroup::new("source").args(["port", "ascii", "emulate", "replay", "typed", "tape"])))]
 pub struct CaptureArgs {
     /// Session directory: the journal, serial.log and the outputs. Given alone, resumes it.
     #[arg(long, default_value = "capture-session")]
@@ -35,6 +35,16 @@ pub struct CaptureArgs {
     /// Baud rate of the arm.
     #[arg(long, default_value_t = 115200)]
     pub baud: u32,
+    /// Points typed as text by the arm's own software into a file, a named pipe or `-`
+    /// (standard input), one per capture.
+    #[arg(long)]
+    pub ascii: Option<String>,
+    /// Unit of the `--ascii` coordinates (mm, cm, m, in).
+    #[arg(long = "unit", default_value = "mm")]
+    pub unit_text: String,
+    /// Line format of `--ascii`: mus (MicroScribe Utility Software) or fastrak.
+    #[arg(long, value_enum, default_value_t = super::digitizer::AsciiFormat::Mus)]
+    pub format: super::digitizer::AsciiFormat,
     /// The emulated arm on a pseudo-terminal, its stylus on a synthetic horse.
     #[arg(long)]
     pub emulate: bool,
@@ -67,9 +77,23 @@ pub struct CaptureArgs {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 enum SourceSpec {
-    Port { port: String, baud: u32 },
-    Emulate { target: Option<PathBuf>, scale: f64 },
-    Replay { log: PathBuf, speed: f64 },
+    Port {
+        port: String,
+        baud: u32,
+    },
+    Ascii {
+        path: String,
+        unit: String,
+        fastrak: bool,
+    },
+    Emulate {
+        target: Option<PathBuf>,
+        scale: f64,
+    },
+    Replay {
+        log: PathBuf,
+        speed: f64,
+    },
     Typed,
     Tape,
 }
@@ -80,6 +104,12 @@ impl SourceSpec {
             Some(SourceSpec::Port {
                 port: p.clone(),
                 baud: a.baud,
+            })
+        } else if let Some(p) = &a.ascii {
+            Some(SourceSpec::Ascii {
+                path: p.clone(),
+                unit: a.unit_text.clone(),
+                fastrak: a.format == super::digitizer::AsciiFormat::Fastrak,
             })
         } else if a.emulate {
             Some(SourceSpec::Emulate {
@@ -111,6 +141,7 @@ impl SourceSpec {
     fn label(&self) -> String {
         match self {
             SourceSpec::Port { port, .. } => format!("arm on {port}"),
+            SourceSpec::Ascii { path, .. } => format!("text points from {path}"),
             SourceSpec::Emulate { scale, .. } => format!("emulated arm, horse at scale {scale:.3}"),
             SourceSpec::Replay { log, .. } => format!("replay of {}", log.display()),
             SourceSpec::Typed => "typed coordinates".into(),
@@ -158,7 +189,8 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     {
         use std::io::IsTerminal;
         anyhow::ensure!(
-            std::io::stdout().is_terminal() && std::io::stdin().is_terminal(),
+            std::io::stdout().is_terminal()
+                && (std::io::stdin().is_terminal() || a.ascii.as_deref() == Some("-")),
             "canter capture is an interactive screen and needs a terminal; for files use `canter morph`"
         );
     }
@@ -266,6 +298,19 @@ impl App {
         let log = self.dir.join("serial.log");
         Ok(match &self.spec {
             SourceSpec::Port { port, baud } => Some(source::port(port, *baud, log)),
+            SourceSpec::Ascii {
+                path,
+                unit,
+                fastrak,
+            } => {
+                let unit = super::digitizer::parse_unit(unit).map_err(anyhow::Error::msg)?;
+                let format = if *fastrak {
+                    source::TextFormat::Fastrak
+                } else {
+                    source::TextFormat::Mus
+                };
+                Some(source::ascii(path.clone(), unit, format))
+            }
             SourceSpec::Emulate { target, scale } => {
                 let truth = match target {
                     Some(d) => paths::load_model(&d.join("truth.glb"))?,
@@ -535,7 +580,7 @@ impl App {
                 Some(t) if self.disconnected.is_none() => self.take(t)?,
                 _ => self.say("no tip reading from the arm yet".into(), true),
             },
-            SourceSpec::Replay { .. } => {}
+            SourceSpec::Replay { .. } | SourceSpec::Ascii { .. } => {}
             SourceSpec::Typed => {
                 let text = std::mem::take(&mut self.input);
                 match parse_point(&text) {
@@ -697,9 +742,8 @@ impl App {
                     self.say(format!("source failed: {e}"), true);
                     self.disconnected = Some(e);
                 }
-                SourceEvent::Ended => {
-                    self.say("the recorded session has no more points".into(), false)
-                }
+                SourceEvent::Ended => self.say("the source has no more points".into(), false),
+                SourceEvent::Warning(w) => self.say(w, true),
             }
         }
         Ok(())

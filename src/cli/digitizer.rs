@@ -170,7 +170,7 @@ fn parse_baud(s: &str) -> Result<u32, String> {
     }
 }
 
-fn parse_unit(s: &str) -> Result<LengthUnit, String> {
+pub(crate) fn parse_unit(s: &str) -> Result<LengthUnit, String> {
     s.parse()
 }
 
