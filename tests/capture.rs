@@ -199,6 +199,7 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
         "report.txt",
         "morphed.glb",
         "serial.log",
+        "serial-2.log",
     ] {
         assert!(session.join(f).exists(), "{f}");
     }
@@ -218,6 +219,11 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
     assert!(flagged.contains(&ids[nudged].as_str()), "{flagged:?}");
     assert!(flagged.len() <= 2, "{flagged:?}");
     t.keys(&["q"]);
+    // The resumed run's serial log is a file of its own and replays: the other 44 points.
+    let o = canter(&session, &["replay", "serial-2.log", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(r["points"].as_array().map(|a| a.len()), Some(44));
 }
 
 #[test]
@@ -335,5 +341,22 @@ fn points_typed_by_the_arms_own_software_into_a_file_are_captured() {
         "{}",
         r["rms_marker_error_pct"]
     );
+    t.keys(&["q"]);
+}
+
+#[test]
+fn a_recorded_session_replays_into_a_model_at_its_own_pace() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let session = d.join("s");
+    let log = root().join("protocols/sessions/draft-1to9.log");
+    let source = format!("--replay {} --speed 20", log.display());
+    let Some(t) = capture_in_tmux("replay", d, &session, &source) else {
+        return;
+    };
+    t.wait_for("89/89", Duration::from_secs(30));
+    t.wait_for("wrote markers", Duration::from_secs(60));
+    assert_eq!(journal_count(&session, "capture"), 89);
+    assert_eq!(journal_count(&session, "check"), 0);
     t.keys(&["q"]);
 }

@@ -127,7 +127,8 @@ impl<T: Transport> Transport for Notify<T> {
     }
 }
 
-type LoggedHost = Host<Notify<Recorder<SerialTransport, std::io::BufWriter<std::fs::File>>>>;
+// Line-buffered: a SIGKILL loses at most the line being written.
+type LoggedHost = Host<Notify<Recorder<SerialTransport, std::io::LineWriter<std::fs::File>>>>;
 
 fn open_host(
     port: &str,
@@ -140,8 +141,8 @@ fn open_host(
     let serial =
         SerialTransport::open(port, baud).with_context(|| format!("cannot open {port}"))?;
     let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
+        .create_new(true)
+        .write(true)
         .open(log)
         .with_context(|| format!("cannot open {}", log.display()))?;
     let headers = [
@@ -150,7 +151,7 @@ fn open_host(
         ("baud", baud.to_string()),
         ("generator", "canter capture".to_string()),
     ];
-    let recorder = Recorder::new(serial, std::io::BufWriter::new(file), &headers)?;
+    let recorder = Recorder::new(serial, std::io::LineWriter::new(file), &headers)?;
     let mut host = Host::new(
         Notify {
             inner: recorder,

@@ -295,7 +295,15 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 
 impl App {
     fn start_source(&self) -> anyhow::Result<Option<Source>> {
-        let log = self.dir.join("serial.log");
+        // One log per run (serial.log, serial-2.log, ...): each replays on its own, and a
+        // resumed session never rewrites what an earlier run recorded.
+        let log = (1..)
+            .map(|k| match k {
+                1 => self.dir.join("serial.log"),
+                k => self.dir.join(format!("serial-{k}.log")),
+            })
+            .find(|p| !p.exists())
+            .unwrap_or_else(|| self.dir.join("serial.log"));
         Ok(match &self.spec {
             SourceSpec::Port { port, baud } => Some(source::port(port, *baud, log)),
             SourceSpec::Ascii {

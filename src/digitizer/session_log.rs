@@ -413,6 +413,11 @@ impl ReplayTransport {
         None
     }
 
+    /// True when every recorded line has been served.
+    pub fn at_end(&self) -> bool {
+        self.next >= self.log.lines.len()
+    }
+
     /// True while the log holds more of the session: the next thing the host sends is not
     /// the final END_SESSION.
     pub fn session_continues(&self) -> bool {
@@ -581,8 +586,16 @@ pub fn replay(log: SessionLog, name: &str) -> Result<Replay, LogError> {
     };
     let mut host = Host::new(ReplayTransport::new(log, name), opts);
     let device = host.connect()?.clone();
+    let mut cut_short = false;
     while host.transport().session_continues() {
-        host.poll()?;
+        if let Err(e) = host.poll() {
+            // A log cut off mid-exchange (the program was killed): keep what it holds.
+            if host.transport().at_end() {
+                cut_short = true;
+                break;
+            }
+            return Err(e.into());
+        }
     }
     let points: Vec<ReplayPoint> = host
         .points()
@@ -600,7 +613,9 @@ pub fn replay(log: SessionLog, name: &str) -> Result<Replay, LogError> {
             replayed: points.len(),
         });
     }
-    host.close()?;
+    if !cut_short {
+        host.close()?;
+    }
     Ok(Replay { device, points })
 }
 
@@ -631,6 +646,17 @@ mod tests {
         let got: Vec<Entry> = log.lines.iter().map(|l| l.entry.clone()).collect();
         assert_eq!(got, entries);
         assert_eq!(log.lines[2].t_us, 2_000_007);
+    }
+
+    #[test]
+    fn a_log_cut_off_by_a_crash_replays_the_points_it_holds() {
+        let text = include_str!("../../protocols/sessions/draft-1to9.log");
+        let lines: Vec<&str> = text.lines().collect();
+        let cut = lines[..lines.len() / 2].join("\n") + "\n";
+        let full = replay(SessionLog::parse(text).unwrap(), "full").unwrap();
+        let half = replay(SessionLog::parse(&cut).unwrap(), "cut").unwrap();
+        assert!(!half.points.is_empty() && half.points.len() < full.points.len());
+        assert_eq!(half.points[..], full.points[..half.points.len()]);
     }
 
     #[test]
