@@ -75,6 +75,23 @@ impl Tmux {
         }
     }
 
+    /// Waits until the command has exited (its tmux session is gone).
+    fn wait_exit(&self, timeout: Duration) {
+        let t = Instant::now();
+        while Command::new("tmux")
+            .args(["-L", &self.socket, "has-session"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+        {
+            assert!(
+                t.elapsed() < timeout,
+                "canter did not quit; screen:\n{}",
+                self.screen()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     fn pid(&self) -> i32 {
         let o = Command::new("tmux")
             .args(["-L", &self.socket, "list-panes", "-F", "#{pane_pid}"])
@@ -219,7 +236,9 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
     assert!(flagged.contains(&ids[nudged].as_str()), "{flagged:?}");
     assert!(flagged.len() <= 2, "{flagged:?}");
     t.keys(&["q"]);
-    // The resumed run's serial log is a file of its own and replays: the other 44 points.
+    // Once canter has quit (and closed the arm's session), the resumed run's serial log is
+    // a file of its own and replays: the other 44 points.
+    t.wait_exit(Duration::from_secs(15));
     let o = canter(&session, &["replay", "serial-2.log", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
