@@ -55,8 +55,7 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
             continue;
         }
         estimated.push(info.id.clone());
-        // Nearby markers first: a local similarity fit carries the limb's own posture and
-        // size (the twin, mirrored, would not: a leg can stand ahead of its pair).
+        // The six nearest measured markers, and their similarity fit.
         let mut near: Vec<usize> = taken.clone();
         near.sort_by(|&a, &b| {
             canonical[a]
@@ -64,13 +63,15 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
                 .total_cmp(&canonical[b].distance(canonical[i]))
         });
         near.truncate(6);
-        if near.len() >= 4 && canonical[near[3]].distance(canonical[i]) < LOCAL_REACH {
-            let s: Vec<DVec3> = near.iter().map(|&k| canonical[k]).collect();
-            let d: Vec<DVec3> = near.iter().filter_map(|&k| target[k]).collect();
-            if let Some(f) = fit(&s, &d, true) {
-                out.push(f.apply(canonical[i]));
-                continue;
-            }
+        let s: Vec<DVec3> = near.iter().map(|&k| canonical[k]).collect();
+        let d: Vec<DVec3> = near.iter().filter_map(|&k| target[k]).collect();
+        let local = fit(&s, &d, true);
+        // Nearby markers first: the local fit carries the limb's own posture and size (the
+        // twin, mirrored, would not: a leg can stand ahead of its pair).
+        let close = near.len() >= 4 && canonical[near[3]].distance(canonical[i]) < LOCAL_REACH;
+        if close && let Some(f) = local {
+            out.push(f.apply(canonical[i]));
+            continue;
         }
         // The twin's position, mirrored in the canonical frame.
         let from_twin = twin(&info.id)
@@ -82,19 +83,7 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
                 let c = inv(p);
                 global.apply(DVec3::new(-c.x, c.y, c.z))
             });
-        let p = from_twin.unwrap_or_else(|| {
-            // A similarity fitted to the six nearest measured markers.
-            let mut near: Vec<usize> = taken.clone();
-            near.sort_by(|&a, &b| {
-                canonical[a]
-                    .distance(canonical[i])
-                    .total_cmp(&canonical[b].distance(canonical[i]))
-            });
-            near.truncate(6);
-            let s: Vec<DVec3> = near.iter().map(|&k| canonical[k]).collect();
-            let d: Vec<DVec3> = near.iter().filter_map(|&k| target[k]).collect();
-            fit(&s, &d, true).unwrap_or(global).apply(canonical[i])
-        });
+        let p = from_twin.unwrap_or_else(|| local.unwrap_or(global).apply(canonical[i]));
         out.push(p);
     }
     Some((out, estimated))
