@@ -79,8 +79,8 @@ impl Default for Flagging {
     }
 }
 
-/// Median and robust standard deviation of `v`.
-fn robust(v: &[f64]) -> (f64, f64) {
+/// Median and robust standard deviation (1.4826 × median absolute deviation) of `v`.
+pub(crate) fn robust(v: &[f64]) -> (f64, f64) {
     let med = median(v);
     let dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
     (med, 1.4826 * median(&dev))

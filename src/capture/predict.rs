@@ -75,7 +75,7 @@ pub fn check(
             Some(full.get(k)?.distance(p))
         })
         .collect();
-    let (med, sd) = robust(&spread);
+    let (med, sd) = crate::report::robust(&spread);
     let limit = (0.04 * canonical.body_length() * scale)
         .max(0.2 * near)
         .max(med + 6.0 * sd);
@@ -84,19 +84,4 @@ pub fn check(
         distance: predicted.distance(point),
         limit,
     })
-}
-
-/// Median and robust standard deviation (1.4826 × median absolute deviation).
-fn robust(v: &[f64]) -> (f64, f64) {
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        match v.len() {
-            0 => 0.0,
-            n if n % 2 == 1 => v[n / 2],
-            n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-        }
-    };
-    let m = median(&mut v.to_vec());
-    let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
-    (m, 1.4826 * median(&mut dev))
 }
