@@ -13,6 +13,7 @@ use crate::model::Canonical;
 use crate::morph::fit::Similarity;
 use crate::morph::skin::{SkinRbf, Targets};
 use crate::morph::{self, ComponentMorph};
+use anyhow::Context as _;
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -760,4 +761,132 @@ impl MorphReport {
         }
         s
     }
+}
+
+/// A morph and its report, before anything is written.
+pub struct MorphRun {
+    /// The morphed model, skin included.
+    pub morph: ComponentMorph,
+    /// Its report.
+    pub report: MorphReport,
+}
+
+/// What a morph starts from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Input {
+    /// Markers in protocol order, metres, any rigid frame (`None` where not taken).
+    Markers(Vec<Option<glam::DVec3>>),
+    /// Tape measurements in protocol order, metres (`None` where not taken).
+    Tape(Vec<Option<f64>>),
+}
+
+/// Morphs `canonical` to `input` (named `source` in the report) with the skin
+/// interpolants `rbf`, and reports on the fit: the library side of `canter morph`, also
+/// run by the capture workflow after each point.
+pub fn morph_input(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    input: &Input,
+    source: &str,
+    skin_setup_ms: f64,
+) -> anyhow::Result<MorphRun> {
+    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let flagging = Flagging::default();
+    let mut timings = Timings::default();
+    let t = std::time::Instant::now();
+    let (mut m, input, tape) = match input {
+        Input::Markers(pts) => (morph::from_markers(canonical, pts)?, "markers", None),
+        Input::Tape(values) => (morph::from_tape(canonical, values)?, "tape", Some(values)),
+    };
+    timings.components = ms(t);
+    let t = std::time::Instant::now();
+    morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
+    timings.skin = skin_setup_ms + ms(t);
+    let t = std::time::Instant::now();
+    let (markers, measurements) = match &tape {
+        None => (marker_fits(canonical, rbf, &m, flagging), Vec::new()),
+        Some(values) => {
+            let remeasured = crate::measure::tape(&m.model);
+            (
+                markers(&m, &[]),
+                tape_fits(canonical, rbf, values, &remeasured, flagging),
+            )
+        }
+    };
+    timings.report = ms(t);
+    let o = rbf.options;
+    let mut report = MorphReport {
+        input: input.to_string(),
+        source: source.to_string(),
+        body_length_m: m.model.body_length(),
+        scale: m.scale,
+        rms_marker_error_m: 0.0,
+        rms_marker_error_pct: 0.0,
+        max_marker_error_m: 0.0,
+        flagged: Vec::new(),
+        estimated: m.estimated.clone(),
+        timings_ms: timings,
+        skin: SkinSettings {
+            kernel: o.kernel.name().to_string(),
+            shape_m: o.kernel.shape(),
+            affine: o.affine,
+            include_markers: o.include_markers,
+        },
+        scales: m.scales.clone(),
+        markers,
+        measurements,
+        truth: None,
+    };
+    report.summarise();
+    Ok(MorphRun { morph: m, report })
+}
+
+/// Compares `got` (a morph with its skin) with a synthetic target's `truth` (same
+/// hierarchy and skin topology), after the best rigid fit (the two world frames may differ
+/// by one): joint centres and skin vertices, in % of the true body length.
+pub fn compare_to_truth(got: &Canonical, truth: &Canonical) -> Option<TruthComparison> {
+    if got.segments.len() != truth.segments.len() {
+        return None;
+    }
+    let joints = |m: &Canonical| -> Vec<glam::DVec3> {
+        m.segments
+            .iter()
+            .map(|s| s.world_from_segment.translation)
+            .collect()
+    };
+    let (a, b) = (joints(got), joints(truth));
+    let f = crate::morph::fit::fit(&a, &b, false)?;
+    let rules = crate::morph::hierarchy::rule_markers(got);
+    let bl = truth.body_length().max(1e-9);
+    let (mut all, mut ruled, mut nr) = (0.0, 0.0, 0usize);
+    let mut worst = (String::new(), 0.0);
+    for (i, (p, q)) in a.iter().zip(&b).enumerate() {
+        let e = f.apply(*p).distance(*q);
+        all += e * e;
+        if rules[i].is_some() {
+            ruled += e * e;
+            nr += 1;
+        }
+        if e > worst.1 {
+            worst = (got.segments[i].name.clone(), e);
+        }
+    }
+    let (sa, sb) = (&got.skin.mesh.positions, &truth.skin.mesh.positions);
+    let skin_rms_pct = (!sa.is_empty() && sa.len() == sb.len())
+        .then(|| {
+            let g = crate::morph::fit::fit(sa, sb, false)?;
+            let ss: f64 = sa
+                .iter()
+                .zip(sb)
+                .map(|(p, q)| g.apply(*p).distance_squared(*q))
+                .sum();
+            Some(100.0 * (ss / sa.len() as f64).sqrt() / bl)
+        })
+        .flatten();
+    Some(TruthComparison {
+        joint_rms_pct: 100.0 * (all / a.len() as f64).sqrt() / bl,
+        ruled_joint_rms_pct: 100.0 * (ruled / nr.max(1) as f64).sqrt() / bl,
+        worst: (worst.0, 100.0 * worst.1 / bl),
+        skin_rms_pct,
+    })
 }

@@ -2,9 +2,9 @@
 //! never waits: the capture loop submits the points so far, and picks up the newest
 //! result when it is ready. Stale jobs (points that changed since) are skipped.
 
-use crate::cli::morph::{Input, MorphRun, morph_input};
 use crate::model::Canonical;
 use crate::morph::skin::{SkinOptions, SkinRbf};
+use crate::report::{Input, MorphRun, morph_input};
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::thread::JoinHandle;

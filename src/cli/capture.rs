@@ -8,8 +8,8 @@ use crate::capture::predict;
 use crate::capture::session::{Mode, Rebasing, Session};
 use crate::capture::source::{self, Source, SourceCommand, SourceEvent};
 use crate::capture::worker::{Job, Worker};
-use crate::cli::morph::Input;
 use crate::model::Canonical;
+use crate::report::Input;
 use crate::tui::view::{
     CaptureView, DiagramPoint, Mode as ViewMode, PointKind, ReportPanel, Row, RowState, SourcePanel,
 };

@@ -5,9 +5,8 @@ use super::paths;
 use crate::input::{self, Unit};
 use crate::model::Canonical;
 use crate::morph::skin::{SkinOptions, SkinRbf};
-use crate::morph::{self, ComponentMorph};
 use crate::rbf::Kernel;
-use crate::report::{self, Flagging, MorphReport, SkinSettings, Timings, TruthComparison};
+use crate::report::{self, MorphReport};
 use anyhow::Context;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -92,56 +91,6 @@ impl MorphArgs {
     }
 }
 
-/// Compares `got` (a morph with its skin) with a synthetic target's `truth` (same
-/// hierarchy and skin topology), after the best rigid fit (the two world frames may differ
-/// by one): joint centres and skin vertices, in % of the true body length.
-pub fn compare_to_truth(got: &Canonical, truth: &Canonical) -> Option<TruthComparison> {
-    if got.segments.len() != truth.segments.len() {
-        return None;
-    }
-    let joints = |m: &Canonical| -> Vec<glam::DVec3> {
-        m.segments
-            .iter()
-            .map(|s| s.world_from_segment.translation)
-            .collect()
-    };
-    let (a, b) = (joints(got), joints(truth));
-    let f = crate::morph::fit::fit(&a, &b, false)?;
-    let rules = crate::morph::hierarchy::rule_markers(got);
-    let bl = truth.body_length().max(1e-9);
-    let (mut all, mut ruled, mut nr) = (0.0, 0.0, 0usize);
-    let mut worst = (String::new(), 0.0);
-    for (i, (p, q)) in a.iter().zip(&b).enumerate() {
-        let e = f.apply(*p).distance(*q);
-        all += e * e;
-        if rules[i].is_some() {
-            ruled += e * e;
-            nr += 1;
-        }
-        if e > worst.1 {
-            worst = (got.segments[i].name.clone(), e);
-        }
-    }
-    let (sa, sb) = (&got.skin.mesh.positions, &truth.skin.mesh.positions);
-    let skin_rms_pct = (!sa.is_empty() && sa.len() == sb.len())
-        .then(|| {
-            let g = crate::morph::fit::fit(sa, sb, false)?;
-            let ss: f64 = sa
-                .iter()
-                .zip(sb)
-                .map(|(p, q)| g.apply(*p).distance_squared(*q))
-                .sum();
-            Some(100.0 * (ss / sa.len() as f64).sqrt() / bl)
-        })
-        .flatten();
-    Some(TruthComparison {
-        joint_rms_pct: 100.0 * (all / a.len() as f64).sqrt() / bl,
-        ruled_joint_rms_pct: 100.0 * (ruled / nr.max(1) as f64).sqrt() / bl,
-        worst: (worst.0, 100.0 * worst.1 / bl),
-        skin_rms_pct,
-    })
-}
-
 /// `canter synth`.
 #[derive(clap::Args, Debug)]
 pub struct SynthArgs {
@@ -165,14 +114,6 @@ pub struct SynthArgs {
     pub out: PathBuf,
 }
 
-/// A morph and its report, before anything is written.
-pub struct MorphRun {
-    /// The morphed model, skin included.
-    pub morph: ComponentMorph,
-    /// Its report.
-    pub report: MorphReport,
-}
-
 /// Morphs `canonical` to the input of `a` (markers or tape) with the skin interpolants
 /// `rbf` (built in `skin_setup_ms`), and reports on the fit: what `canter morph` does,
 /// minus the files.
@@ -181,14 +122,14 @@ pub fn morph_and_report(
     canonical: &Canonical,
     rbf: &SkinRbf,
     skin_setup_ms: f64,
-) -> anyhow::Result<MorphRun> {
+) -> anyhow::Result<report::MorphRun> {
     if let Some(file) = &a.markers {
         let set = input::load_markers(file)?;
         let pts: Vec<_> = set.iter().map(|(_, p)| p).collect();
-        morph_input(
+        report::morph_input(
             canonical,
             rbf,
-            &Input::Markers(pts),
+            &report::Input::Markers(pts),
             &file.display().to_string(),
             skin_setup_ms,
         )
@@ -196,10 +137,10 @@ pub fn morph_and_report(
     } else if let Some(file) = &a.tape {
         let sheet = input::load_tape(file)?;
         let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
-        morph_input(
+        report::morph_input(
             canonical,
             rbf,
-            &Input::Tape(values),
+            &report::Input::Tape(values),
             &file.display().to_string(),
             skin_setup_ms,
         )
@@ -207,79 +148,6 @@ pub fn morph_and_report(
     } else {
         anyhow::bail!("give --markers FILE or --tape FILE");
     }
-}
-
-/// What a morph starts from.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Input {
-    /// Markers in protocol order, metres, any rigid frame (`None` where not taken).
-    Markers(Vec<Option<glam::DVec3>>),
-    /// Tape measurements in protocol order, metres (`None` where not taken).
-    Tape(Vec<Option<f64>>),
-}
-
-/// Morphs `canonical` to `input` (named `source` in the report) with the skin
-/// interpolants `rbf`, and reports on the fit: the library side of `canter morph`, also
-/// run by the capture workflow after each point.
-pub fn morph_input(
-    canonical: &Canonical,
-    rbf: &SkinRbf,
-    input: &Input,
-    source: &str,
-    skin_setup_ms: f64,
-) -> anyhow::Result<MorphRun> {
-    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
-    let flagging = Flagging::default();
-    let mut timings = Timings::default();
-    let t = std::time::Instant::now();
-    let (mut m, input, tape) = match input {
-        Input::Markers(pts) => (morph::from_markers(canonical, pts)?, "markers", None),
-        Input::Tape(values) => (morph::from_tape(canonical, values)?, "tape", Some(values)),
-    };
-    timings.components = ms(t);
-    let t = std::time::Instant::now();
-    morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
-    timings.skin = skin_setup_ms + ms(t);
-    let t = std::time::Instant::now();
-    let (markers, measurements) = match &tape {
-        None => (
-            report::marker_fits(canonical, rbf, &m, flagging),
-            Vec::new(),
-        ),
-        Some(values) => {
-            let remeasured = crate::measure::tape(&m.model);
-            (
-                report::markers(&m, &[]),
-                report::tape_fits(canonical, rbf, values, &remeasured, flagging),
-            )
-        }
-    };
-    timings.report = ms(t);
-    let o = rbf.options;
-    let mut report = MorphReport {
-        input: input.to_string(),
-        source: source.to_string(),
-        body_length_m: m.model.body_length(),
-        scale: m.scale,
-        rms_marker_error_m: 0.0,
-        rms_marker_error_pct: 0.0,
-        max_marker_error_m: 0.0,
-        flagged: Vec::new(),
-        estimated: m.estimated.clone(),
-        timings_ms: timings,
-        skin: SkinSettings {
-            kernel: o.kernel.name().to_string(),
-            shape_m: o.kernel.shape(),
-            affine: o.affine,
-            include_markers: o.include_markers,
-        },
-        scales: m.scales.clone(),
-        markers,
-        measurements,
-        truth: None,
-    };
-    report.summarise();
-    Ok(MorphRun { morph: m, report })
 }
 
 /// Runs `canter morph`.
@@ -291,12 +159,12 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let rbf = SkinRbf::new(&canonical, a.skin_options(&canonical)?)
         .context("cannot build the skin interpolants")?;
     let setup = t.elapsed().as_secs_f64() * 1e3;
-    let MorphRun {
+    let report::MorphRun {
         morph: m,
         mut report,
     } = morph_and_report(a, &canonical, &rbf, setup)?;
     if let Some(t) = &a.truth {
-        report.truth = compare_to_truth(&m.model, &paths::load_model(t)?);
+        report.truth = report::compare_to_truth(&m.model, &paths::load_model(t)?);
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
