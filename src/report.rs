@@ -324,7 +324,7 @@ fn unit_slip(
 
 /// The per-measurement report of a tape morph: `entered` in protocol order (metres),
 /// `remeasured` on the morphed model with its skin, `predicted` from the morphs without
-/// each measurement ([`tape_leave_one_out`]).
+/// each measurement ([`tape_fits`] computes them).
 pub fn measurements(
     entered: &[Option<f64>],
     remeasured: &[Option<f64>],
@@ -438,18 +438,9 @@ pub fn tape_fits(
     }
 }
 
-/// Each entered measurement as the morph from all the others measures it (girths on the
-/// morphed skin): what it should have been if it is the odd one out.
-pub fn tape_leave_one_out(
-    canonical: &Canonical,
-    rbf: &SkinRbf,
-    entered: &[Option<f64>],
-) -> Vec<Option<f64>> {
-    let all: Vec<usize> = (0..entered.len()).collect();
-    tape_leave_out(canonical, rbf, entered, &all, &[])
-}
-
-/// [`tape_leave_one_out`] for the measurements `which`, each also without `exclude`.
+/// Each measurement of `which` as the morph from all the others (and without `exclude`)
+/// measures it, girths on the morphed skin: what it should have been if it is the odd one
+/// out.
 fn tape_leave_out(
     canonical: &Canonical,
     rbf: &SkinRbf,
