@@ -2,23 +2,13 @@
 //! Target: the component stage under 10 ms (the paper: about a second). Run:
 //! `cargo bench --bench morph`.
 
-use canter::synth::{Preset, SynthOptions, synth};
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
 
 fn morph(c: &mut Criterion) {
-    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb"))
-        .expect("artifact");
-    let canonical = canter::glb::read(&bytes).expect("load");
-    let s = synth(
-        &canonical,
-        &SynthOptions {
-            preset: Preset::Draft,
-            seed: 1,
-            noise: 0.001,
-            scale: 1.0,
-        },
-    );
+    let (canonical, s) = common::canonical_and_draft();
     let markers: Vec<Option<DVec3>> = s.markers.iter().map(|p| Some(*p)).collect();
     let tape = canter::measure::tape(&s.truth);
     let mut g = c.benchmark_group("morph");

@@ -6,23 +6,13 @@
 use canter::morph::skin::{SkinOptions, SkinRbf, Targets};
 use canter::rbf::{Kernel, RbfSystem};
 use canter::report::{self, Flagging};
-use canter::synth::{Preset, SynthOptions, synth};
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
 
 fn skin(c: &mut Criterion) {
-    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb"))
-        .expect("artifact");
-    let canonical = canter::glb::read(&bytes).expect("load");
-    let s = synth(
-        &canonical,
-        &SynthOptions {
-            preset: Preset::Draft,
-            seed: 1,
-            noise: 0.001,
-            scale: 1.0,
-        },
-    );
+    let (canonical, s) = common::canonical_and_draft();
     let markers: Vec<Option<DVec3>> = s.markers.iter().map(|p| Some(*p)).collect();
     let options = SkinOptions::paper(&canonical);
     let rbf = SkinRbf::new(&canonical, options).expect("rbf");
