@@ -14,10 +14,12 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub mod anim;
 pub mod canonical;
 pub mod capture;
 pub mod cli;
 pub mod digitizer;
+pub mod export;
 pub mod geometry;
 pub mod glb;
 pub mod input;

@@ -81,6 +81,13 @@ pub struct ZoneRbf {
     system: RbfSystem,
 }
 
+impl ZoneRbf {
+    /// The factorised system on the centres' rest positions.
+    pub fn system(&self) -> &RbfSystem {
+        &self.system
+    }
+}
+
 /// Every zone's factorised interpolant for one canonical and one set of options.
 #[derive(Debug)]
 pub struct SkinRbf {

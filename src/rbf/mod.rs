@@ -14,8 +14,9 @@ mod kernel;
 pub use kernel::{KERNEL_NAMES, Kernel};
 
 use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::{Mat, MatRef, Side};
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Why an interpolant cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -228,30 +229,7 @@ impl RbfSystem {
             return Err(RbfError::NotFinite { index });
         }
         let u = Mat::<f64>::from_fn(n, 3, |i, j| values[i][j]);
-        let (c, a) = match &self.factor {
-            Factor::Cholesky { llt, affine } => {
-                let y = llt.solve(&u);
-                match affine {
-                    Some(b) => {
-                        // a = S⁻¹ Pᵀ K⁻¹ u, c = K⁻¹ u − K⁻¹ P a.
-                        let a = b.schur.solve(b.p.transpose() * &y);
-                        let c = &y - &b.kp * &a;
-                        (c, Some(a))
-                    }
-                    None => (y, None),
-                }
-            }
-            Factor::Lu(lu) => {
-                let m = if self.affine { n + 4 } else { n };
-                let rhs = Mat::<f64>::from_fn(m, 3, |i, j| if i < n { u[(i, j)] } else { 0.0 });
-                let x = lu.solve(&rhs);
-                let c = Mat::<f64>::from_fn(n, 3, |i, j| x[(i, j)]);
-                let a = self
-                    .affine
-                    .then(|| Mat::<f64>::from_fn(4, 3, |i, j| x[(n + i, j)]));
-                (c, a)
-            }
-        };
+        let (c, a) = self.coefficients(u.as_ref());
         let weights: Vec<DVec3> = (0..n)
             .map(|i| DVec3::new(c[(i, 0)], c[(i, 1)], c[(i, 2)]))
             .collect();
@@ -274,6 +252,106 @@ impl RbfSystem {
             affine,
             frame: self.frame,
         })
+    }
+}
+
+impl RbfSystem {
+    /// Kernel weights c (n × k) and affine part a (4 × k, in the [`PolyFrame`]) of the
+    /// interpolants through each column of `u` (n × k).
+    fn coefficients(&self, u: MatRef<'_, f64>) -> (Mat<f64>, Option<Mat<f64>>) {
+        let (n, k) = (u.nrows(), u.ncols());
+        match &self.factor {
+            Factor::Cholesky { llt, affine } => {
+                let y = llt.solve(u);
+                match affine {
+                    Some(b) => {
+                        // a = S⁻¹ Pᵀ K⁻¹ u, c = K⁻¹ u − K⁻¹ P a.
+                        let a = b.schur.solve(b.p.transpose() * &y);
+                        let c = &y - &b.kp * &a;
+                        (c, Some(a))
+                    }
+                    None => (y, None),
+                }
+            }
+            Factor::Lu(lu) => {
+                let m = if self.affine { n + 4 } else { n };
+                let rhs = Mat::<f64>::from_fn(m, k, |i, j| if i < n { u[(i, j)] } else { 0.0 });
+                let x = lu.solve(&rhs);
+                let c = Mat::<f64>::from_fn(n, k, |i, j| x[(i, j)]);
+                let a = self
+                    .affine
+                    .then(|| Mat::<f64>::from_fn(4, k, |i, j| x[(n + i, j)]));
+                (c, a)
+            }
+        }
+    }
+
+    /// The interpolation as a linear map (§5.2: weights computed once, each frame a small
+    /// product). With `combine` an n × k matrix G, the interpolant that takes the values
+    /// G·D at the centres (D any k × 3 matrix) evaluates at `points` to M·D; this returns
+    /// the m × k matrix M. G = I gives each point's weight row over the centres; a G that
+    /// sums rigidly moving centres gives rows over their segments instead.
+    pub fn linear_map(
+        &self,
+        points: &[DVec3],
+        combine: MatRef<'_, f64>,
+    ) -> Result<Mat<f64>, RbfError> {
+        let n = self.centres.len();
+        if combine.nrows() != n {
+            return Err(RbfError::Mismatch {
+                values: combine.nrows(),
+                centres: n,
+            });
+        }
+        let k = combine.ncols();
+        let (c, a) = self.coefficients(combine);
+        clear_upper();
+        const BLOCK: usize = 512;
+        let blocks: Vec<Mat<f64>> = points
+            .par_chunks(BLOCK)
+            .map(|pts| {
+                let phi = Mat::<f64>::from_fn(pts.len(), n, |i, j| {
+                    self.kernel.eval(pts[i].distance(self.centres[j]))
+                });
+                let mut m = Mat::<f64>::zeros(pts.len(), k);
+                faer::linalg::matmul::matmul(
+                    m.as_mut(),
+                    faer::Accum::Replace,
+                    phi.as_ref(),
+                    c.as_ref(),
+                    1.0,
+                    faer::Par::Seq,
+                );
+                if let Some(a) = &a {
+                    let poly_rows =
+                        Mat::<f64>::from_fn(pts.len(), 4, |i, j| poly(self.frame.map(pts[i]), j));
+                    faer::linalg::matmul::matmul(
+                        m.as_mut(),
+                        faer::Accum::Add,
+                        poly_rows.as_ref(),
+                        a.as_ref(),
+                        1.0,
+                        faer::Par::Seq,
+                    );
+                }
+                clear_upper();
+                m
+            })
+            .collect();
+        let mut out = Mat::<f64>::zeros(points.len(), k);
+        for (b, m) in blocks.iter().enumerate() {
+            for j in 0..k {
+                for i in 0..m.nrows() {
+                    out[(b * BLOCK + i, j)] = m[(i, j)];
+                }
+            }
+        }
+        if (0..k).any(|j| (0..out.nrows()).any(|i| !out[(i, j)].is_finite())) {
+            return Err(RbfError::Singular {
+                shape: self.kernel.shape(),
+            });
+        }
+        Ok(out)
     }
 }
 
@@ -322,7 +400,7 @@ impl Rbf {
 /// Clears the upper halves of the vector registers after faer's AVX-512 kernels: without
 /// it the SSE code that runs next (libm's exp, most of the crate) pays a state-transition
 /// penalty on every instruction, measured as a 16-fold slowdown of building K.
-fn clear_upper() {
+pub(crate) fn clear_upper() {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx") {

@@ -183,3 +183,36 @@ proptest! {
         prop_assert!(r.evaluate(&cloud(50, seed + 1)).iter().all(|p| p.is_finite()));
     }
 }
+
+#[test]
+fn linear_map_matches_solve_and_evaluate() {
+    let centres: Vec<DVec3> = (0..40)
+        .map(|i| {
+            let t = i as f64;
+            DVec3::new((t * 0.37).sin(), (t * 0.73).cos(), (t * 0.11).sin() * 0.5)
+        })
+        .collect();
+    let values: Vec<DVec3> = centres
+        .iter()
+        .map(|p| DVec3::new(p.y * p.z, p.x + 0.3, (2.0 * p.x).sin()))
+        .collect();
+    let points: Vec<DVec3> = (0..700)
+        .map(|i| {
+            let t = i as f64 * 0.01;
+            DVec3::new(t.sin(), (1.3 * t).cos(), 0.2 * t.cos())
+        })
+        .collect();
+    for kernel in [Kernel::Soliton(0.6), Kernel::Multiquadric(0.5)] {
+        let system = RbfSystem::new(&centres, kernel, true).unwrap();
+        let direct = system.solve(&values).unwrap().evaluate(&points);
+        let eye = faer::Mat::<f64>::identity(centres.len(), centres.len());
+        let m = system.linear_map(&points, eye.as_ref()).unwrap();
+        for (i, d) in direct.iter().enumerate() {
+            let mut v = DVec3::ZERO;
+            for (j, val) in values.iter().enumerate() {
+                v += *val * m[(i, j)];
+            }
+            assert!(v.distance(*d) < 1e-9, "{kernel:?} point {i}: {v} vs {d}");
+        }
+    }
+}

@@ -1,0 +1,296 @@
+//! The skin in any pose from precomputed weights (§4, §5.2).
+//!
+//! Posing moves the feature points with their anchors; the zone interpolants (centres at
+//! the feature points' rest positions, so their factorisations depend only on the model)
+//! carry every other vertex. The interpolant is linear in the centres' displacements, so
+//! each vertex's displacement is a fixed weight row times them, computed once per model.
+//!
+//! Most feature points ride rigidly on a segment (bone and tissue anchors): their
+//! displacement is (M − I)·q for the segment's rest-to-pose motion M and the point's rest
+//! position q. Their weights are therefore summed per segment into four columns (x, y, z
+//! and 1 of q), and only the muscle anchors keep a column each. The result is exact, not an
+//! approximation, and a frame is one product of a vertex × column matrix with a column × 3
+//! matrix per zone.
+
+use crate::model::{Anchor, Canonical, MuscleShape};
+use crate::morph::skin::{Centre, SkinError, SkinOptions, SkinRbf};
+use faer::Mat;
+use glam::{DAffine3, DVec3};
+use rayon::prelude::*;
+
+/// What one weight column multiplies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Column {
+    /// Column `axis` (0..3 linear, 3 translation) of segment `segment`'s M − I.
+    Segment { segment: usize, axis: usize },
+    /// The displacement of feature `feature` (a muscle anchor).
+    Feature { feature: usize },
+}
+
+/// One zone's weight rows.
+#[derive(Debug)]
+struct ZoneWeights {
+    vertices: Vec<u32>,
+    columns: Vec<Column>,
+    /// vertices × columns, f32 (the products are displacements of a metre or two: f32
+    /// keeps them to a few micrometres and halves the memory traffic of a frame).
+    w: Mat<f32>,
+}
+
+/// Every skin vertex's weight row, for posing one model.
+#[derive(Debug)]
+pub struct SkinWeights {
+    zones: Vec<ZoneWeights>,
+    /// Rest skin positions.
+    rest: Vec<DVec3>,
+    /// Rest world position of each feature's anchor.
+    anchor_rest: Vec<DVec3>,
+    /// Inverse rest transform of each segment.
+    rest_inverse: Vec<DAffine3>,
+}
+
+/// The segment a feature rides on rigidly, if it does.
+fn rigid_segment(model: &Canonical, anchor: &Anchor) -> Option<usize> {
+    match *anchor {
+        Anchor::Bone { segment, .. } => Some(segment),
+        Anchor::Tissue { tissue, .. } => model.tissues.get(tissue).map(|t| t.segment),
+        Anchor::Muscle { .. } => None,
+    }
+}
+
+impl SkinWeights {
+    /// Factorises `model`'s zone interpolants (`options`; markers are never centres when
+    /// posing) and computes every vertex's weight row.
+    pub fn new(model: &Canonical, options: SkinOptions) -> Result<SkinWeights, SkinError> {
+        let options = SkinOptions {
+            include_markers: false,
+            ..options
+        };
+        let rbf = SkinRbf::new(model, options)?;
+        let rest_frames = model.rest_transforms();
+        let shapes: Vec<MuscleShape> = model
+            .muscles
+            .iter()
+            .map(|m| m.shape(&rest_frames))
+            .collect();
+        let anchor_rest: Vec<DVec3> = model
+            .features
+            .iter()
+            .map(|f| f.anchor.position(&rest_frames, &shapes, &model.tissues))
+            .collect();
+        let rest = &rbf.canonical_skin().mesh.positions;
+        let zones = rbf
+            .zones
+            .iter()
+            .map(|z| {
+                let mut columns: Vec<Column> = Vec::new();
+                let mut slot = std::collections::BTreeMap::new();
+                let mut entries: Vec<(usize, usize, f64)> = Vec::new();
+                for (row, c) in z.centres.iter().enumerate() {
+                    let Centre::Feature(f) = *c else { continue };
+                    let q = anchor_rest[f];
+                    match rigid_segment(model, &model.features[f].anchor) {
+                        Some(segment) => {
+                            let first = *slot.entry(segment).or_insert_with(|| {
+                                let first = columns.len();
+                                columns
+                                    .extend((0..4).map(|axis| Column::Segment { segment, axis }));
+                                first
+                            });
+                            for (axis, v) in [q.x, q.y, q.z, 1.0].into_iter().enumerate() {
+                                entries.push((row, first + axis, v));
+                            }
+                        }
+                        None => {
+                            entries.push((row, columns.len(), 1.0));
+                            columns.push(Column::Feature { feature: f });
+                        }
+                    }
+                }
+                let mut g = Mat::<f64>::zeros(z.centres.len(), columns.len());
+                for (r, c, v) in entries {
+                    g[(r, c)] = v;
+                }
+                let points: Vec<DVec3> = z.vertices.iter().map(|&v| rest[v as usize]).collect();
+                let m = z
+                    .system()
+                    .linear_map(&points, g.as_ref())
+                    .map_err(|source| SkinError::Zone {
+                        zone: model
+                            .zones
+                            .get(z.zone)
+                            .map_or_else(|| z.zone.to_string(), |x| x.name.clone()),
+                        source,
+                    })?;
+                Ok(ZoneWeights {
+                    vertices: z.vertices.clone(),
+                    columns,
+                    w: Mat::<f32>::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f32),
+                })
+            })
+            .collect::<Result<Vec<_>, SkinError>>()?;
+        Ok(SkinWeights {
+            zones,
+            rest: rest.clone(),
+            anchor_rest,
+            rest_inverse: rest_frames.iter().map(|f| f.inverse()).collect(),
+        })
+    }
+
+    /// Bytes held by the weight rows.
+    pub fn weight_bytes(&self) -> usize {
+        self.zones
+            .iter()
+            .map(|z| z.w.nrows() * z.w.ncols() * std::mem::size_of::<f32>())
+            .sum()
+    }
+
+    /// Weight columns summed over zones (segment columns count four each).
+    pub fn columns(&self) -> usize {
+        self.zones.iter().map(|z| z.columns.len()).sum()
+    }
+
+    /// The skin's vertex positions with the segments at `world` (one transform per
+    /// segment) and the muscles in `shapes` (their shapes in that pose), for `model`, the
+    /// model these weights were built for.
+    pub fn deform(
+        &self,
+        model: &Canonical,
+        world: &[DAffine3],
+        shapes: &[MuscleShape],
+    ) -> Vec<DVec3> {
+        let mut out = self.rest.clone();
+        self.deform_into(model, world, shapes, &mut out);
+        out
+    }
+
+    /// [`SkinWeights::deform`] into `out` (as long as the skin).
+    pub fn deform_into(
+        &self,
+        model: &Canonical,
+        world: &[DAffine3],
+        shapes: &[MuscleShape],
+        out: &mut [DVec3],
+    ) {
+        // Each segment's rest-to-pose motion minus the identity, as 4 columns.
+        let motion: Vec<[DVec3; 4]> = world
+            .iter()
+            .zip(&self.rest_inverse)
+            .map(|(w, inv)| {
+                let m = *w * *inv;
+                [
+                    m.matrix3.x_axis - DVec3::X,
+                    m.matrix3.y_axis - DVec3::Y,
+                    m.matrix3.z_axis - DVec3::Z,
+                    m.translation,
+                ]
+            })
+            .collect();
+        let parts: Vec<Mat<f32>> = self
+            .zones
+            .par_iter()
+            .map(|z| {
+                let d = Mat::<f32>::from_fn(z.columns.len(), 3, |i, j| {
+                    let v = match z.columns[i] {
+                        Column::Segment { segment, axis } => {
+                            motion.get(segment).map_or(DVec3::ZERO, |m| m[axis])
+                        }
+                        Column::Feature { feature } => {
+                            model.features[feature]
+                                .anchor
+                                .position(world, shapes, &model.tissues)
+                                - self.anchor_rest[feature]
+                        }
+                    };
+                    v[j] as f32
+                });
+                let mut r = Mat::<f32>::zeros(z.vertices.len(), 3);
+                faer::linalg::matmul::matmul(
+                    r.as_mut(),
+                    faer::Accum::Replace,
+                    z.w.as_ref(),
+                    d.as_ref(),
+                    1.0,
+                    faer::Par::Seq,
+                );
+                r
+            })
+            .collect();
+        for (z, r) in self.zones.iter().zip(&parts) {
+            for (i, &v) in z.vertices.iter().enumerate() {
+                if let (Some(o), Some(p)) = (out.get_mut(v as usize), self.rest.get(v as usize)) {
+                    *o = *p + DVec3::new(r[(i, 0)] as f64, r[(i, 1)] as f64, r[(i, 2)] as f64);
+                }
+            }
+        }
+        crate::rbf::clear_upper();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anim::Pose;
+    use crate::morph::skin::Targets;
+
+    #[test]
+    fn weights_give_the_zone_interpolants_posed_skin() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
+        let m = crate::glb::read(&std::fs::read(path).unwrap()).unwrap();
+        let options = SkinOptions::paper(&m);
+        let weights = SkinWeights::new(&m, options).unwrap();
+        let mut pose = Pose::rest(&m);
+        for (name, angle) in [
+            ("l_carpus", 1.2),
+            ("r_tibia", -0.4),
+            ("c3", 0.3),
+            ("l_femur", 0.5),
+        ] {
+            pose.flex(&m, m.segment(name).unwrap(), angle);
+        }
+        pose.body = DAffine3::from_translation(DVec3::new(0.1, 0.02, 0.7));
+        let world = pose.world(&m);
+        let shapes: Vec<MuscleShape> = m.muscles.iter().map(|x| x.shape(&world)).collect();
+        let fast = weights.deform(&m, &world, &shapes);
+        // The same interpolation by solving each zone for the posed feature points.
+        let rbf = SkinRbf::new(&m, options).unwrap();
+        let rest = &m.skin.mesh.positions;
+        let features: Vec<DVec3> = m
+            .features
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                rest[f.vertex as usize] + f.anchor.position(&world, &shapes, &m.tissues)
+                    - weights.anchor_rest[i]
+            })
+            .collect();
+        let slow = rbf
+            .morph(&Targets {
+                features,
+                markers: vec![DVec3::ZERO; m.markers.len()],
+            })
+            .unwrap();
+        let worst = fast
+            .iter()
+            .zip(&slow)
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0, f64::max);
+        assert!(worst < 2e-5, "largest difference {worst} m");
+        // The rest pose gives the rest skin.
+        let rest_world = m.rest_transforms();
+        let rest_shapes: Vec<MuscleShape> =
+            m.muscles.iter().map(|x| x.shape(&rest_world)).collect();
+        let same = weights.deform(&m, &rest_world, &rest_shapes);
+        let worst = same
+            .iter()
+            .zip(rest)
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "rest pose moved the skin by {worst} m");
+        eprintln!(
+            "weights: {} MB, {} columns",
+            weights.weight_bytes() / 1_000_000,
+            weights.columns()
+        );
+    }
+}
