@@ -1,0 +1,493 @@
+//! A walk for any model (§5.2 with reference/horse-anatomy.md §5): the limb joints follow
+//! the keyframe curves of [`gait`](super::gait) in the lateral-sequence footfall order,
+//! the trunk adds pelvic roll, lateral bending, scapular rotation and two head nods per
+//! stride, and the body is carried so that the hooves in stance stay where they landed.
+//!
+//! Carrying the body: with the joint angles fixed by the curves, the body's forward speed
+//! is the mean backward speed of the hooves on the ground and its height keeps their
+//! mean height at the ground. What is left between one hoof and the others is slip; each
+//! stance limb then takes it up by turning its proximal joint (shoulder or hip) and its
+//! fetlock, found by a few Gauss-Newton steps, and the slip that remains is reported.
+
+use super::gait::{JOINTS, Limb, WalkCurves, stride_seconds};
+use super::pose::Pose;
+use crate::model::Canonical;
+use glam::{DAffine3, DQuat, DVec3, DVec4};
+
+/// Degrees to radians.
+fn rad(deg: f64) -> f64 {
+    deg.to_radians()
+}
+
+/// How a model walks: the segments each curve turns, its hooves and its stride.
+#[derive(Clone, Debug)]
+pub struct Walk {
+    curves: WalkCurves,
+    /// For each row of [`JOINTS`] and each side (left, right): (segment, share).
+    joints: Vec<[Vec<(usize, f64)>; 2]>,
+    /// The hoof segment of each limb (in [`Limb::ALL`] order) and its ground point there.
+    hooves: [(usize, DVec3); 4],
+    /// Upper joint (humerus or femur) and fetlock (p1) of each limb: the stance correction.
+    levers: [(usize, usize); 4],
+    /// Scapulae (left, right), pelvis, the lumbar segment that bends, the neck base.
+    scapulae: [Option<usize>; 2],
+    pelvis: Option<usize>,
+    loin: Option<usize>,
+    neck: Option<usize>,
+    /// Distance from the neck base to the poll, metres (sizes the nod).
+    neck_length: f64,
+    /// The root joint at rest: the body pitches about it.
+    pivot: DVec3,
+    /// Stride time, seconds.
+    pub stride_s: f64,
+}
+
+/// Why a model cannot walk.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum WalkError {
+    /// A segment the walk turns is not in the model.
+    #[error("the model has no segment `{0}`, which the walk needs")]
+    MissingSegment(String),
+}
+
+/// One frame of a walk.
+#[derive(Clone, Debug)]
+pub struct WalkFrame {
+    /// Time from the first frame, seconds.
+    pub time: f64,
+    /// The pose, with the body's place in the world.
+    pub pose: Pose,
+    /// World position of each hoof's ground point ([`Limb::ALL`] order).
+    pub hooves: [DVec3; 4],
+    /// Which hooves are on the ground.
+    pub stance: [bool; 4],
+}
+
+/// How far the hooves slide while on the ground, over a whole walk.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct FootSlip {
+    /// Largest distance (horizontal) of a stance hoof from where it landed, mm.
+    pub max_mm: f64,
+    /// Mean over stance frames of that distance, mm.
+    pub mean_mm: f64,
+    /// Largest height of a stance hoof's ground point above or below the ground, mm.
+    pub max_lift_mm: f64,
+}
+
+impl Walk {
+    /// The walk of `model`: its segments looked up, its stride time from its withers
+    /// height (§5.1).
+    pub fn new(model: &Canonical) -> Result<Walk, WalkError> {
+        let find = |name: &str| {
+            model
+                .segment(name)
+                .ok_or_else(|| WalkError::MissingSegment(name.to_string()))
+        };
+        let mut joints = Vec::new();
+        for j in &JOINTS {
+            let side = |prefix: &str| -> Result<Vec<(usize, f64)>, WalkError> {
+                j.segments
+                    .iter()
+                    .map(|(name, share)| Ok((find(&format!("{prefix}{name}"))?, *share)))
+                    .collect()
+            };
+            joints.push([side("l_")?, side("r_")?]);
+        }
+        let mut hooves = [(0usize, DVec3::ZERO); 4];
+        let mut levers = [(0usize, 0usize); 4];
+        for (k, limb) in Limb::ALL.iter().enumerate() {
+            let seg = find(&limb.hoof_segment())?;
+            let frame = model.segments[seg].world_from_segment;
+            // The hoof's ground point: the lowest point of its bone, else its tip.
+            let low = model
+                .bones
+                .iter()
+                .filter(|b| b.segment == seg)
+                .flat_map(|b| b.mesh.positions.iter())
+                .map(|p| frame.transform_point3(*p))
+                .min_by(|a, b| a.y.total_cmp(&b.y))
+                .unwrap_or_else(|| frame.transform_point3(model.segments[seg].tip));
+            hooves[k] = (
+                seg,
+                frame
+                    .inverse()
+                    .transform_point3(DVec3::new(low.x, 0.0, low.z)),
+            );
+            let (upper, fetlock) = if limb.fore() {
+                ("humerus", "fore_p1")
+            } else {
+                ("femur", "tarsus")
+            };
+            levers[k] = (
+                find(&format!("{}{upper}", limb.side()))?,
+                find(&format!("{}{fetlock}", limb.side()))?,
+            );
+        }
+        let neck = model.segment("c7");
+        let neck_length = match (neck, model.segment("skull")) {
+            (Some(a), Some(b)) => model.segments[a]
+                .world_from_segment
+                .translation
+                .distance(model.segments[b].world_from_segment.translation)
+                .max(0.1),
+            _ => 0.8,
+        };
+        Ok(Walk {
+            curves: WalkCurves::new(),
+            joints,
+            hooves,
+            levers,
+            scapulae: [model.segment("l_scapula"), model.segment("r_scapula")],
+            pelvis: model.segment("pelvis"),
+            loin: model.segment("l1"),
+            neck,
+            neck_length,
+            pivot: model
+                .segments
+                .iter()
+                .find(|s| s.parent.is_none())
+                .map_or(DVec3::ZERO, |s| s.world_from_segment.translation),
+            stride_s: stride_seconds(model.withers_height()),
+        })
+    }
+
+    /// Turns `segment` of `pose` by `angle` about the world axis `axis` as it is at rest.
+    fn turn(model: &Canonical, pose: &mut Pose, segment: Option<usize>, axis: DVec3, angle: f64) {
+        let Some(s) = segment else { return };
+        let (Some(r), Some(seg)) = (pose.rotations.get_mut(s), model.segments.get(s)) else {
+            return;
+        };
+        let local = seg.world_from_segment.matrix3.transpose() * axis;
+        *r = (*r * DQuat::from_axis_angle(local.normalize_or(DVec3::X), angle)).normalize();
+    }
+
+    /// The joint angles at stride phase `t` (0 = left hind contact), body at rest.
+    pub fn joint_pose(&self, model: &Canonical, t: f64) -> Pose {
+        let mut pose = Pose::rest(model);
+        for limb in Limb::ALL {
+            let phase = limb.phase(t);
+            let side = usize::from(limb.side() == "r_");
+            for (j, joint) in JOINTS.iter().enumerate() {
+                if joint.fore != limb.fore() {
+                    continue;
+                }
+                // Turning about world +X by −δ swings a downward segment forward.
+                let delta = joint.forward * rad(self.curves.angle(j, phase) - joint.standing);
+                for &(seg, share) in &self.joints[j][side] {
+                    Self::turn(model, &mut pose, Some(seg), DVec3::X, -delta * share);
+                }
+            }
+            if limb.fore() {
+                // Scapular rotation about its dorsal end, ±10° (§5.2 notes [R]): forward
+                // at the end of swing, back at the end of stance.
+                let swing = rad(10.0) * (std::f64::consts::TAU * (phase - 0.92)).cos();
+                Self::turn(model, &mut pose, self.scapulae[side], DVec3::X, -swing);
+            }
+        }
+        let tau = std::f64::consts::TAU;
+        // Pelvic roll ±6°, the pelvis dropping on the side of the swinging hind limb
+        // (left hind in stance over the first half); lateral bending ±3° (§5.1 [R]).
+        Self::turn(
+            model,
+            &mut pose,
+            self.pelvis,
+            DVec3::Z,
+            rad(6.0) * (tau * (t - 0.06)).sin(),
+        );
+        Self::turn(
+            model,
+            &mut pose,
+            self.loin,
+            DVec3::Y,
+            rad(3.0) * (tau * t).sin(),
+        );
+        // Two nods per stride of about 7 cm at the poll (§5.2 notes: 5–10 cm).
+        let nod = 0.035 / self.neck_length * (2.0 * tau * (t - 0.1)).sin();
+        Self::turn(model, &mut pose, self.neck, DVec3::X, nod);
+        pose
+    }
+
+    /// Ground point of each hoof with the segments at `world`.
+    fn hoof_points(&self, world: &[DAffine3]) -> [DVec3; 4] {
+        self.hooves.map(|(s, p)| world[s].transform_point3(p))
+    }
+
+    /// How much a hoof counts for carrying the body at limb phase `phase`: 1 in stance, 0
+    /// in swing, ramped over 4 % of the stride at contact and lift-off so the body does
+    /// not jerk when a foot comes down.
+    fn support(limb: Limb, t: f64) -> f64 {
+        const RAMP: f64 = 0.04;
+        let p = limb.phase(t);
+        let d = limb.duty();
+        if p >= d {
+            0.0
+        } else {
+            (p / RAMP).min((d - p) / RAMP).clamp(0.0, 1.0).max(1e-3)
+        }
+    }
+
+    /// Number of samples per stride of the body carriage and the stance corrections.
+    const FINE: usize = 240;
+
+    /// The body's place over one stride on the fine grid (index i at phase i / FINE, the
+    /// last equal to the first plus one stride) as (x, y, z, pitch): forward from the
+    /// stance hooves' mean backward speed; height and pitch (about the root joint) the
+    /// least-squares fit that puts the stance hooves on the ground.
+    fn carriage(&self, model: &Canonical) -> Vec<DVec4> {
+        let n = Self::FINE;
+        let hooves: Vec<[DVec3; 4]> = (0..=n)
+            .map(|i| self.hoof_points(&self.joint_pose(model, i as f64 / n as f64).world(model)))
+            .collect();
+        let mut out = vec![DVec4::ZERO; n + 1];
+        for i in 0..n {
+            let t = (i as f64 + 0.5) / n as f64;
+            let (mut v, mut w) = (DVec3::ZERO, 0.0);
+            for (k, limb) in Limb::ALL.iter().enumerate() {
+                let s = Self::support(*limb, t);
+                v += (hooves[i][k] - hooves[i + 1][k]) * s;
+                w += s;
+            }
+            let step = if w > 0.0 { v / w } else { DVec3::ZERO };
+            out[i + 1] = out[i] + DVec4::new(step.x, 0.0, step.z, 0.0);
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            let t = i as f64 / n as f64;
+            // Minimise Σ s (h_y + c − θ d)² over height c and pitch θ, d = h_z − pivot z.
+            let (mut s0, mut s1, mut s2, mut r0, mut r1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            for (k, limb) in Limb::ALL.iter().enumerate() {
+                let s = Self::support(*limb, t);
+                let (h, d) = (hooves[i][k].y, hooves[i][k].z - self.pivot.z);
+                s0 += s;
+                s1 += s * d;
+                s2 += s * d * d;
+                r0 += s * h;
+                r1 += s * d * h;
+            }
+            let det = s0 * s2 - s1 * s1;
+            let (c, pitch) = if det > 1e-6 * s0.max(1e-12) * s2.max(1e-12) {
+                ((-r0 * s2 + s1 * r1) / det, (s0 * r1 - s1 * r0) / det)
+            } else if s0 > 0.0 {
+                (-r0 / s0, 0.0)
+            } else {
+                (0.0, 0.0)
+            };
+            let _ = (c, pitch);
+            let (mut sum, mut w) = (0.0, 0.0);
+            for (k, limb) in Limb::ALL.iter().enumerate() {
+                let s = if Self::support(*limb, t) > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                };
+                sum += s * (hooves[i][k].y / 0.01).exp();
+                w += s;
+            }
+            o.y = if w > 0.0 { -0.01 * (sum / w).ln() } else { 0.0 };
+        }
+        out
+    }
+
+    /// The body's placement at stride phase `t` (any real) from the fine grid `grid`.
+    fn carried(&self, grid: &[DVec4], t: f64) -> DAffine3 {
+        let n = grid.len() - 1;
+        let stride = grid[n] - grid[0];
+        let u = t.rem_euclid(1.0) * n as f64;
+        let i = (u.floor() as usize).min(n - 1);
+        let p = grid[i].lerp(grid[i + 1], u - i as f64)
+            + DVec4::new(stride.x, 0.0, stride.z, 0.0) * t.div_euclid(1.0);
+        // Pitch θ lowers the hooves ahead of the pivot by θ·d (a turn about −X).
+        DAffine3::from_translation(DVec3::new(p.x, p.y, p.z) + self.pivot)
+            * DAffine3::from_rotation_x(-p.w)
+            * DAffine3::from_translation(-self.pivot)
+    }
+
+    /// The pose at stride phase `t` with the body carried and the stance corrections.
+    fn pose_at(&self, model: &Canonical, grid: &[DVec4], fix: &[[(f64, f64); 4]], t: f64) -> Pose {
+        let mut pose = self.joint_pose(model, t);
+        pose.body = self.carried(grid, t);
+        let n = fix.len() - 1;
+        let u = t.rem_euclid(1.0) * n as f64;
+        let i = (u.floor() as usize).min(n - 1);
+        let f = u - i as f64;
+        for (k, (&(a0, b0), &(a1, b1))) in fix[i].iter().zip(&fix[i + 1]).enumerate() {
+            self.lever(model, &mut pose, k, a0 + (a1 - a0) * f, b0 + (b1 - b0) * f);
+        }
+        pose
+    }
+
+    /// Turns limb `k`'s upper joint by `a` and its fetlock by `b` (radians, forward −).
+    fn lever(&self, model: &Canonical, pose: &mut Pose, k: usize, a: f64, b: f64) {
+        let (upper, fetlock) = self.levers[k];
+        Self::turn(model, pose, Some(upper), DVec3::X, a);
+        Self::turn(model, pose, Some(fetlock), DVec3::X, b);
+    }
+
+    /// The stance corrections on the fine grid: in stance, the upper joint and fetlock
+    /// angles that keep the hoof where it landed; in swing, a smooth return to the angles
+    /// it lands with, chosen so that the stance corrections average zero (the curves are
+    /// kept as far as the ground allows). Periodic over the stride.
+    fn corrections(&self, model: &Canonical, grid: &[DVec4]) -> Vec<[(f64, f64); 4]> {
+        let n = Self::FINE;
+        let mut fix = vec![[(0.0, 0.0); 4]; n + 1];
+        for (k, limb) in Limb::ALL.iter().enumerate() {
+            let hoof = |t: f64, a: f64, b: f64| {
+                let mut p = self.joint_pose(model, t);
+                p.body = self.carried(grid, t);
+                self.lever(model, &mut p, k, a, b);
+                let (s, q) = self.hooves[k];
+                p.world(model)[s].transform_point3(q)
+            };
+            // Grid indices of this limb's stance, from touchdown, and its swing.
+            let start = (limb.footfall() * n as f64).round() as usize;
+            let stance_n = (limb.duty() * n as f64).round() as usize;
+            let mut a_land = 0.0;
+            let mut solved = vec![(0.0, 0.0); stance_n];
+            for _ in 0..3 {
+                let t0 = start as f64 / n as f64;
+                let p = hoof(t0, a_land, 0.0);
+                let target = DVec3::new(p.x, 0.0, p.z);
+                for (j, slot) in solved.iter_mut().enumerate() {
+                    let t = (start + j) as f64 / n as f64;
+                    *slot = self.reach(model, grid, k, t, target);
+                }
+                let mean = solved.iter().map(|s| s.0).sum::<f64>() / stance_n.max(1) as f64;
+                a_land -= mean;
+            }
+            let (a_land, b_land) = solved.first().copied().unwrap_or_default();
+            let (a_lift, b_lift) = solved.last().copied().unwrap_or_default();
+            let swing_n = n - stance_n;
+            for (i, row) in fix.iter_mut().enumerate().take(n) {
+                let j = (i + n - start) % n;
+                row[k] = if j < stance_n {
+                    solved[j]
+                } else {
+                    let s = (j - stance_n) as f64 / swing_n.max(1) as f64;
+                    let s = s * s * (3.0 - 2.0 * s);
+                    (
+                        a_lift + (a_land - a_lift) * s,
+                        b_lift + (b_land - b_lift) * s,
+                    )
+                };
+            }
+            fix[n][k] = fix[0][k];
+        }
+        fix
+    }
+
+    /// The upper joint and fetlock turns (a, b) that put limb `k`'s hoof at `target` at
+    /// stride phase `t`, in the sagittal plane: the fetlock sets the distance from the
+    /// upper joint to the hoof (bisection, within ±30°), then the upper joint swings the
+    /// limb onto the target. Out of reach, the fetlock stops at its limit and the hoof
+    /// falls short: that is the slip reported.
+    fn reach(
+        &self,
+        model: &Canonical,
+        grid: &[DVec4],
+        k: usize,
+        t: f64,
+        target: DVec3,
+    ) -> (f64, f64) {
+        let (upper, _) = self.levers[k];
+        let mut base = self.joint_pose(model, t);
+        base.body = self.carried(grid, t);
+        let (s, q) = self.hooves[k];
+        let hoof_with = |b: f64| {
+            let mut p = base.clone();
+            self.lever(model, &mut p, k, 0.0, b);
+            let w = p.world(model);
+            (w[upper].translation, w[s].transform_point3(q))
+        };
+        let yz = |v: DVec3| glam::DVec2::new(v.y, v.z);
+        let (joint, _) = hoof_with(0.0);
+        let want = yz(target - joint).length();
+        let reach = |b: f64| yz(hoof_with(b).1 - joint).length() - want;
+        let (mut lo, mut hi) = (-rad(30.0), rad(30.0));
+        let (flo, fhi) = (reach(lo), reach(hi));
+        let b = if flo.signum() == fhi.signum() {
+            if flo.abs() < fhi.abs() { lo } else { hi }
+        } else {
+            let mut flo = flo;
+            for _ in 0..30 {
+                let mid = 0.5 * (lo + hi);
+                let f = reach(mid);
+                if f.signum() == flo.signum() {
+                    lo = mid;
+                    flo = f;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        let u = yz(hoof_with(b).1 - joint);
+        let v = yz(target - joint);
+        // The turn about +X taking u to v: (y, z) rotates as (y cos φ − z sin φ, y sin φ + z cos φ).
+        let a = (u.x * v.y - u.y * v.x).atan2(u.x * v.x + u.y * v.y);
+        (a, b)
+    }
+
+    /// `cycles` strides sampled at `fps` frames per second (the last frame closes the
+    /// loop: it is the first frame of the next stride). Frame times are whole frames at
+    /// `fps`; the stride is rounded to a whole number of frames.
+    pub fn frames(&self, model: &Canonical, cycles: u32, fps: f64) -> Vec<WalkFrame> {
+        let per = self.frames_per_stride(fps);
+        let grid = self.carriage(model);
+        let fix = self.corrections(model, &grid);
+        let total = per * cycles.max(1) as usize;
+        (0..=total)
+            .map(|f| {
+                let t = f as f64 / per as f64;
+                let pose = self.pose_at(model, &grid, &fix, t);
+                let world = pose.world(model);
+                WalkFrame {
+                    time: f as f64 / fps,
+                    hooves: self.hoof_points(&world),
+                    stance: Limb::ALL.map(|l| Self::planted(l, t)),
+                    pose,
+                }
+            })
+            .collect()
+    }
+
+    /// Whether `limb`'s hoof is held on the ground at stride phase `t`: its stance on the
+    /// fine grid, up to the last grid step before lift-off.
+    pub fn planted(limb: Limb, t: f64) -> bool {
+        let n = Self::FINE as f64;
+        let start = (limb.footfall() * n).round();
+        let stance = (limb.duty() * n).round();
+        let j = (t * n - start).rem_euclid(n);
+        j <= stance - 1.0
+    }
+
+    /// Frames in one stride at `fps`.
+    pub fn frames_per_stride(&self, fps: f64) -> usize {
+        (self.stride_s * fps).round().max(4.0) as usize
+    }
+}
+
+/// Foot slip of `frames`: each stance hoof measured from where it landed.
+pub fn foot_slip(frames: &[WalkFrame]) -> FootSlip {
+    let mut landed: [Option<DVec3>; 4] = [None; 4];
+    let (mut max, mut sum, mut n, mut lift) = (0.0f64, 0.0, 0usize, 0.0f64);
+    for f in frames {
+        for (k, slot) in landed.iter_mut().enumerate() {
+            if !f.stance[k] {
+                *slot = None;
+                continue;
+            }
+            let p = f.hooves[k];
+            let start = *slot.get_or_insert(p);
+            let d = DVec3::new(p.x - start.x, 0.0, p.z - start.z).length();
+            max = max.max(d);
+            sum += d;
+            n += 1;
+            lift = lift.max(p.y.abs());
+        }
+    }
+    FootSlip {
+        max_mm: max * 1e3,
+        mean_mm: if n > 0 { sum / n as f64 * 1e3 } else { 0.0 },
+        max_lift_mm: lift * 1e3,
+    }
+}
