@@ -130,15 +130,29 @@ impl Writer {
         target: json::buffer::Target,
         bounds: Option<([f32; 3], [f32; 3])>,
     ) -> json::Index<json::Accessor> {
-        let view = self.view(bytes, Some(target));
+        let bounds = bounds.map(|b| (serde_json::json!(b.0), serde_json::json!(b.1)));
+        self.accessor_in(bytes, count, component, type_, Some(target), bounds)
+    }
+
+    fn accessor_in(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: json::accessor::ComponentType,
+        type_: json::accessor::Type,
+        target: Option<json::buffer::Target>,
+        bounds: Option<(serde_json::Value, serde_json::Value)>,
+    ) -> json::Index<json::Accessor> {
+        let view = self.view(bytes, target);
+        let (min, max) = bounds.unzip();
         self.root.push(json::Accessor {
             buffer_view: Some(view),
             byte_offset: None,
             count: USize64(count as u64),
             component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
             type_: Checked::Valid(type_),
-            min: bounds.map(|b| serde_json::json!(b.0)),
-            max: bounds.map(|b| serde_json::json!(b.1)),
+            min,
+            max,
             normalized: false,
             sparse: None,
             name: None,
@@ -224,6 +238,42 @@ impl Writer {
         material: json::Index<json::Material>,
         extra: Vec<(&str, json::Index<json::Accessor>)>,
     ) -> json::Index<json::Mesh> {
+        self.mesh_with_targets(name, mesh, material, extra, &[])
+    }
+
+    /// A mesh with one morph target per entry of `targets` (posed positions of the same
+    /// vertices): position and normal displacements from the rest mesh.
+    fn mesh_with_targets(
+        &mut self,
+        name: &str,
+        mesh: &TriMesh,
+        material: json::Index<json::Material>,
+        extra: Vec<(&str, json::Index<json::Accessor>)>,
+        targets: &[Vec<DVec3>],
+    ) -> json::Index<json::Mesh> {
+        let rest_normals = mesh.vertex_normals();
+        let mut morph = Vec::with_capacity(targets.len());
+        for posed in targets {
+            let moved = TriMesh::new(posed.clone(), mesh.triangles.clone());
+            let dp: Vec<[f32; 3]> = posed
+                .iter()
+                .zip(&mesh.positions)
+                .map(|(p, r)| v32(*p - *r))
+                .collect();
+            let dn: Vec<[f32; 3]> = moved
+                .vertex_normals()
+                .iter()
+                .zip(&rest_normals)
+                .map(|(n, r)| v32(*n - *r))
+                .collect();
+            morph.push(json::mesh::MorphTarget {
+                positions: Some(self.vec3s(&dp, true)),
+                normals: Some(self.vec3s(&dn, false)),
+                tangents: None,
+            });
+        }
+        let weights = (!morph.is_empty()).then(|| vec![0.0; morph.len()]);
+        let targets = (!morph.is_empty()).then_some(morph);
         let pos: Vec<[f32; 3]> = mesh.positions.iter().map(|p| v32(*p)).collect();
         let nrm: Vec<[f32; 3]> = mesh.vertex_normals().iter().map(|n| v32(*n)).collect();
         let mut attributes = BTreeMap::new();
@@ -251,11 +301,11 @@ impl Writer {
                 indices,
                 material: Some(material),
                 mode: Checked::Valid(json::mesh::Mode::Triangles),
-                targets: None,
+                targets,
                 extensions: None,
                 extras: Default::default(),
             }],
-            weights: None,
+            weights,
             extensions: None,
             extras: Default::default(),
         })
@@ -278,8 +328,39 @@ fn trs(node: &mut json::Node, t: DVec3, r: glam::DQuat, s: Option<DVec3>) {
     node.scale = s.map(v32);
 }
 
+/// An animation stored with a model, in the layout stock viewers play: node TRS keys
+/// for the segments (rigid bones and tissue follow), a translation key on the model's
+/// top node for the body's travel, and morph targets for what deforms (the skin and the
+/// muscles), one target per distinct frame with weights keyed one-hot.
+#[derive(Clone, Debug, Default)]
+pub struct Clip {
+    /// Animation name.
+    pub name: String,
+    /// Key times, seconds, increasing.
+    pub times: Vec<f32>,
+    /// Per key: translation of the model's top node.
+    pub travel: Vec<DVec3>,
+    /// Per key: each segment's transform relative to its parent node (the root's relative
+    /// to the top node). Rigid.
+    pub segments: Vec<Vec<glam::DAffine3>>,
+    /// Per key: the morph target it shows.
+    pub target_of_key: Vec<usize>,
+    /// Per target: skin vertex positions in the top node's frame.
+    pub skin: Vec<Vec<DVec3>>,
+    /// Per target, per muscle: the muscle mesh's vertex positions, top node's frame.
+    pub muscles: Vec<Vec<Vec<DVec3>>>,
+    /// Per key: each marker's position in the top node's frame.
+    pub markers: Vec<Vec<DVec3>>,
+}
+
 /// Encodes `model` as GLB bytes. Deterministic: the same model gives the same bytes.
 pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
+    write_with(model, None)
+}
+
+/// Encodes `model` with `clip` (if any) as GLB bytes; [`read`] reads the model back in
+/// its rest pose.
+pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, GlbError> {
     let mut w = Writer {
         root: json::Root::default(),
         bin: Vec::new(),
@@ -301,11 +382,12 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
     let skin_mesh = (!model.skin.mesh.triangles.is_empty()).then(|| {
         let za = w.floats(&zone);
         let fa = w.floats(&feature);
-        w.mesh(
+        w.mesh_with_targets(
             "skin",
             &model.skin.mesh,
             skin_m,
             vec![("_ZONE", za), ("_FEATURE", fa)],
+            clip.map_or(&[][..], |c| &c.skin[..]),
         )
     });
     let skin_node = skin_mesh.map(|m| json::Node {
@@ -351,8 +433,27 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         extra_nodes.push(n);
     }
     let mut muscle_nodes = Vec::new();
-    for (m, mesh) in model.muscles.iter().zip(model.muscle_meshes_world()) {
-        let mesh_i = w.mesh(&format!("muscle:{}", m.name), &mesh, muscle_m, vec![]);
+    for (mi, (m, mesh)) in model
+        .muscles
+        .iter()
+        .zip(model.muscle_meshes_world())
+        .enumerate()
+    {
+        let targets: Vec<Vec<DVec3>> = clip
+            .map(|c| {
+                c.muscles
+                    .iter()
+                    .filter_map(|t| t.get(mi).cloned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mesh_i = w.mesh_with_targets(
+            &format!("muscle:{}", m.name),
+            &mesh,
+            muscle_m,
+            vec![],
+            &targets,
+        );
         let mut n = node(format!("muscle:{}", m.name));
         n.mesh = Some(mesh_i);
         muscle_nodes.push(base_extra + extra_nodes.len() as u32);
@@ -369,6 +470,8 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         extra_nodes.push(n);
         base_extra + extra_nodes.len() as u32 - 1
     });
+    let muscle_node_ids = muscle_nodes.clone();
+    let marker_node_ids = marker_nodes.clone();
     let mut muscles_group = node("muscles".into());
     muscles_group.children = Some(muscle_nodes.into_iter().map(json::Index::new).collect());
     let muscles_idx = base_extra + extra_nodes.len() as u32;
@@ -405,6 +508,16 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         extras: Default::default(),
     });
     w.root.scene = Some(scene);
+    if let Some(c) = clip {
+        let nodes = AnimatedNodes {
+            top: 0,
+            first_segment: first_segment_node,
+            skin: skin_idx,
+            muscles: muscle_node_ids.clone(),
+            markers: marker_node_ids.clone(),
+        };
+        animate(&mut w, c, &nodes)?;
+    }
 
     let meta = Meta {
         format: FORMAT,
@@ -443,6 +556,149 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
         bin: Some(std::borrow::Cow::Owned(w.bin)),
     };
     glb.to_vec().map_err(GlbError::Gltf)
+}
+
+/// Node indices an animation drives.
+struct AnimatedNodes {
+    top: u32,
+    first_segment: u32,
+    skin: Option<u32>,
+    muscles: Vec<u32>,
+    markers: Vec<u32>,
+}
+
+/// Adds `clip` as one glTF animation: LINEAR samplers on shared key times.
+fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), GlbError> {
+    use json::accessor::{ComponentType, Type};
+    use json::animation::{Channel, Interpolation, Property, Sampler, Target};
+    let keys = clip.times.len();
+    let bad = |what: &str| {
+        Err(GlbError::Data(format!(
+            "animation: {what} does not match its keys"
+        )))
+    };
+    if clip.travel.len() != keys || clip.segments.len() != keys || clip.target_of_key.len() != keys
+    {
+        return bad("travel, segments or targets");
+    }
+    if clip.markers.len() != keys {
+        return bad("markers");
+    }
+    let lo = clip.times.first().copied().unwrap_or(0.0);
+    let hi = clip.times.last().copied().unwrap_or(0.0);
+    let time_bytes: Vec<u8> = clip.times.iter().flat_map(|t| t.to_le_bytes()).collect();
+    let input = w.accessor_in(
+        &time_bytes,
+        keys,
+        ComponentType::F32,
+        Type::Scalar,
+        None,
+        Some((serde_json::json!([lo]), serde_json::json!([hi]))),
+    );
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    let mut channel =
+        |w: &mut Writer, node: u32, path: Property, values: Vec<f32>, type_: Type, count: usize| {
+            let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let output = w.accessor_in(&bytes, count, ComponentType::F32, type_, None, None);
+            samplers.push(Sampler {
+                input,
+                interpolation: Checked::Valid(Interpolation::Linear),
+                output,
+                extensions: None,
+                extras: Default::default(),
+            });
+            channels.push(Channel {
+                sampler: json::Index::new(samplers.len() as u32 - 1),
+                target: Target {
+                    node: json::Index::new(node),
+                    path: Checked::Valid(path),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                extensions: None,
+                extras: Default::default(),
+            });
+        };
+    let flat3 = |v: &mut dyn Iterator<Item = DVec3>| -> Vec<f32> { v.flat_map(v32).collect() };
+    channel(
+        w,
+        nodes.top,
+        Property::Translation,
+        flat3(&mut clip.travel.iter().copied()),
+        Type::Vec3,
+        keys,
+    );
+    let segments = clip.segments.first().map_or(0, |s| s.len());
+    for i in 0..segments {
+        let mut t = Vec::with_capacity(keys * 3);
+        let mut r = Vec::with_capacity(keys * 4);
+        let mut prev: Option<glam::DQuat> = None;
+        for key in &clip.segments {
+            let Some(a) = key.get(i) else {
+                return bad("segments");
+            };
+            let (_, q, p) = a.to_scale_rotation_translation();
+            // Keep consecutive quaternions in one hemisphere so LINEAR keys take the
+            // short way round.
+            let q = match prev {
+                Some(p) if p.dot(q) < 0.0 => -q,
+                _ => q,
+            };
+            prev = Some(q);
+            t.extend(v32(p));
+            r.extend([q.x as f32, q.y as f32, q.z as f32, q.w as f32]);
+        }
+        let node = nodes.first_segment + i as u32;
+        channel(w, node, Property::Translation, t, Type::Vec3, keys);
+        channel(w, node, Property::Rotation, r, Type::Vec4, keys);
+    }
+    for (m, &node) in nodes.markers.iter().enumerate() {
+        let mut v = Vec::with_capacity(keys * 3);
+        for key in &clip.markers {
+            let Some(p) = key.get(m) else {
+                return bad("markers");
+            };
+            v.extend(v32(*p));
+        }
+        channel(w, node, Property::Translation, v, Type::Vec3, keys);
+    }
+    let one_hot = |n: usize| -> Vec<f32> {
+        let mut v = vec![0.0f32; keys * n];
+        for (k, &t) in clip.target_of_key.iter().enumerate() {
+            if t < n {
+                v[k * n + t] = 1.0;
+            }
+        }
+        v
+    };
+    let mut morphing: Vec<(u32, usize)> = Vec::new();
+    if let Some(s) = nodes.skin {
+        morphing.push((s, clip.skin.len()));
+    }
+    for &m in &nodes.muscles {
+        morphing.push((m, clip.muscles.len()));
+    }
+    for (node, n) in morphing {
+        if n > 0 {
+            channel(
+                w,
+                node,
+                Property::MorphTargetWeights,
+                one_hot(n),
+                Type::Scalar,
+                keys * n,
+            );
+        }
+    }
+    w.root.push(json::Animation {
+        name: Some(clip.name.clone()),
+        channels,
+        samplers,
+        extensions: None,
+        extras: Default::default(),
+    });
+    Ok(())
 }
 
 fn read_accessor(

@@ -3,10 +3,13 @@
 
 mod util;
 
+mod animate;
+mod blender;
 mod canonical;
 mod capture;
 mod cli;
 mod digitizer;
+mod export;
 mod gltf_validator;
 mod input;
 mod morph;

@@ -47,6 +47,12 @@ pub enum Command {
     Capture(super::capture::CaptureArgs),
     /// Make a synthetic target horse: markers, tape sheet and the true model.
     Synth(super::morph::SynthArgs),
+    /// Animate a morphed model (§5.2): a walk through the same skin interpolation, written
+    /// as an animated GLB.
+    Animate(super::animate::AnimateArgs),
+    /// Export a model for other tools: glTF with every layer, OBJ, or CSV of markers and
+    /// joint centres.
+    Export(super::export::ExportArgs),
 }
 
 /// `canter demo`.

@@ -1,11 +1,13 @@
 //! The `canter` command line: argument structs (syntax only) and one `run` per command,
 //! each writing to the `out` it is given. All the work is done by library functions.
 
+pub mod animate;
 pub mod args;
 mod canonical;
 pub mod capture;
 mod demo;
 pub mod digitizer;
+pub mod export;
 pub mod morph;
 mod paths;
 pub mod protocols;
@@ -30,5 +32,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         Command::Report(a) => morph::run_report(&a, out),
         Command::Capture(a) => capture::run(&a, out),
         Command::Synth(a) => morph::run_synth(&a, out),
+        Command::Animate(a) => animate::run(&a, out),
+        Command::Export(a) => export::run(&a, out),
     }
 }

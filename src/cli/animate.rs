@@ -1,0 +1,133 @@
+//! `canter animate`: a walking GLB of a morphed model (§5.2).
+
+use super::paths;
+use crate::export::gltf::{Animation, AnimationSummary};
+use crate::morph::skin::SkinOptions;
+use crate::render::{RenderOptions, View};
+use crate::scene::Layer;
+use anyhow::Context;
+use clap::Args;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// `canter animate`.
+#[derive(Args, Debug)]
+pub struct AnimateArgs {
+    /// The model, a GLB written by canter (a morph's `morphed.glb`, or the canonical).
+    pub model: PathBuf,
+    /// The gait: walk.
+    #[arg(long, default_value = "walk")]
+    pub gait: String,
+    /// Stride cycles to write.
+    #[arg(long, default_value_t = 2)]
+    pub cycles: u32,
+    /// Frames per second of the animation.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// The animated GLB to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also render four frames of the first stride, side by side, to this PNG.
+    #[arg(long)]
+    pub render: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `canter animate`.
+pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    if args.gait != "walk" {
+        anyhow::bail!("--gait {}: the only gait is `walk`", args.gait);
+    }
+    if !(args.fps.is_finite() && (1.0..=240.0).contains(&args.fps)) {
+        anyhow::bail!("--fps {}: give a rate between 1 and 240", args.fps);
+    }
+    if !(1..=100).contains(&args.cycles) {
+        anyhow::bail!("--cycles {}: give 1 to 100 strides", args.cycles);
+    }
+    let model = paths::load_model(&args.model)?;
+    let animation =
+        crate::export::gltf::walk(&model, SkinOptions::paper(&model), args.cycles, args.fps)
+            .with_context(|| format!("cannot animate {}", args.model.display()))?;
+    let bytes = crate::export::gltf::glb(&model, Some(&animation))?;
+    paths::write_atomic(&args.out, &bytes)?;
+    if let Some(png) = &args.render {
+        render_strip(&model, &animation, png)?;
+    }
+    let s = &animation.summary;
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(s)?)?;
+    } else {
+        print_summary(s, &args.out, bytes.len(), out)?;
+        if let Some(png) = &args.render {
+            writeln!(out, "wrote {}", png.display())?;
+        }
+    }
+    Ok(())
+}
+
+fn print_summary(
+    s: &AnimationSummary,
+    file: &Path,
+    bytes: usize,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
+    writeln!(
+        out,
+        "wrote {} ({:.1} MB): {} {} cycles, {} frames at {} fps, stride {:.3} s and {:.2} m",
+        file.display(),
+        bytes as f64 / 1e6,
+        s.gait,
+        s.cycles,
+        s.frames,
+        s.fps,
+        s.stride_s,
+        s.stride_m
+    )?;
+    writeln!(
+        out,
+        "  skin per frame {:.2} ms (median); weights {:.0} MB, built in {:.2} s",
+        s.ms_per_frame, s.weights_mb, s.weights_s
+    )?;
+    writeln!(
+        out,
+        "  hooves in stance: slip up to {:.0} mm (mean {:.0} mm), height within {:.0} mm of the ground",
+        s.foot_slip.max_mm, s.foot_slip.mean_mm, s.foot_slip.max_lift_mm
+    )?;
+    Ok(())
+}
+
+/// Four frames of the first stride (each foot's touchdown), side view, side by side.
+pub fn render_strip(
+    model: &crate::model::Canonical,
+    a: &Animation,
+    png: &Path,
+) -> anyhow::Result<()> {
+    let per = a.summary.frames_per_stride;
+    let mut strip: Option<crate::render::Image> = None;
+    for q in 0..4 {
+        let k = q * per / 4;
+        let Some(m) = a.frame_model(model, k) else {
+            continue;
+        };
+        let opts = RenderOptions {
+            view: View::Side,
+            width: 800,
+            height: 600,
+            caption: Some(format!(
+                "walk {:.0} %  t = {:.2} s",
+                q as f64 * 25.0,
+                k as f64 / a.summary.fps
+            )),
+            ..Default::default()
+        };
+        let img = crate::render::render(&crate::scene::scene(&m, &[Layer::Skin]), &opts);
+        strip = Some(match strip {
+            Some(s) => s.beside(&img),
+            None => img,
+        });
+    }
+    let img = strip.context("no frames to render")?;
+    paths::write_atomic(png, &img.to_png()?)
+}

@@ -1,0 +1,199 @@
+//! glTF 2.0 / GLB for stock viewers (Blender, three.js, game engines): the model with
+//! every layer ([`crate::glb`]'s layout: the skin with normals, bones on the segment
+//! nodes, muscles and tissue as their own meshes, markers as named nodes) and, for an
+//! animation, the walk as one glTF animation.
+//!
+//! How the walk is stored, and why: the segments are nodes, so their motion is node
+//! rotation and translation keys, which every viewer plays and which carry the rigid
+//! bones and tissue. The skin and muscles deform by the zone interpolation (§4, §5.2),
+//! which no viewer implements, so each frame of one stride is a morph target and the
+//! morph weights are keyed one-hot; the stride repeats, so further cycles reuse the
+//! targets. The body's forward travel is a translation key on the model's top node, which
+//! keeps every target within one stride's motion. Skinning with joint weights (glTF
+//! skins) would be smaller but would bring back the rigid-attachment artefacts the
+//! interpolation avoids.
+
+use crate::anim::SkinWeights;
+use crate::anim::walk::{FootSlip, Walk, WalkError, foot_slip};
+use crate::glb::Clip;
+use crate::model::{Canonical, MuscleShape};
+use crate::morph::skin::{SkinError, SkinOptions};
+use glam::{DAffine3, DVec3};
+use std::time::Instant;
+
+/// Why a model cannot be animated.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum AnimateError {
+    /// The model has no skin (a component morph only).
+    #[error("the model has no skin to animate")]
+    NoSkin,
+    /// The skin interpolants cannot be built.
+    #[error(transparent)]
+    Skin(#[from] SkinError),
+    /// The model lacks a segment the walk needs.
+    #[error(transparent)]
+    Walk(#[from] WalkError),
+    /// The GLB cannot be encoded.
+    #[error(transparent)]
+    Glb(#[from] crate::glb::GlbError),
+}
+
+/// What an animation run measured, printed by `canter animate --json`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct AnimationSummary {
+    /// Gait name.
+    pub gait: String,
+    /// Frames written (keys), the closing frame of the loop included.
+    pub frames: usize,
+    /// Frames in one stride (= morph targets).
+    pub frames_per_stride: usize,
+    /// Stride cycles.
+    pub cycles: u32,
+    /// Frames per second.
+    pub fps: f64,
+    /// Stride time, seconds.
+    pub stride_s: f64,
+    /// Distance covered per stride, metres.
+    pub stride_m: f64,
+    /// Median time to deform the skin for one frame (weights × feature motion), ms.
+    pub ms_per_frame: f64,
+    /// Time to factorise the zones and compute the weight rows, once per model, seconds.
+    pub weights_s: f64,
+    /// Memory of the weight rows, megabytes.
+    pub weights_mb: f64,
+    /// Largest slide of a stance hoof from where it landed, mm.
+    pub foot_slip_mm: f64,
+    /// The slip in full.
+    pub foot_slip: FootSlip,
+}
+
+/// An animated model ready to encode.
+#[derive(Clone, Debug)]
+pub struct Animation {
+    /// The clip (keys, targets).
+    pub clip: Clip,
+    /// What was measured.
+    pub summary: AnimationSummary,
+    /// The walk's frames (poses and hooves), one per key.
+    pub frames: Vec<crate::anim::walk::WalkFrame>,
+}
+
+impl Animation {
+    /// `model` as it stands in key `k`, in the world (for rendering a frame).
+    pub fn frame_model(&self, model: &Canonical, k: usize) -> Option<Canonical> {
+        let f = self.frames.get(k)?;
+        let t = self.clip.target_of_key.get(k)?;
+        let shift = *self.clip.travel.get(k)?;
+        let skin = self.clip.skin.get(*t)?.iter().map(|p| *p + shift).collect();
+        Some(crate::anim::baked(model, &f.pose.world(model), skin))
+    }
+}
+
+/// Median of `v` (empty: 0).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Walks `model` for `cycles` strides at `fps` (§5.2): poses from [`Walk`], the skin from
+/// precomputed weights with `options`, the muscles reshaped (volume kept) in every frame.
+pub fn walk(
+    model: &Canonical,
+    options: SkinOptions,
+    cycles: u32,
+    fps: f64,
+) -> Result<Animation, AnimateError> {
+    if model.skin.mesh.positions.is_empty() {
+        return Err(AnimateError::NoSkin);
+    }
+    let t0 = Instant::now();
+    let weights = SkinWeights::new(model, options)?;
+    let weights_s = t0.elapsed().as_secs_f64();
+    let gait = Walk::new(model)?;
+    let cycles = cycles.max(1);
+    let frames = gait.frames(model, cycles, fps);
+    let per = gait.frames_per_stride(fps);
+    let stride = frames
+        .get(per)
+        .zip(frames.first())
+        .map_or(DVec3::ZERO, |(b, a)| {
+            b.pose.body.translation - a.pose.body.translation
+        });
+    let travel = |k: usize| stride * (k as f64 / per as f64);
+    let root = model.segments.iter().position(|s| s.parent.is_none());
+    let mut clip = Clip {
+        name: "walk".into(),
+        ..Clip::default()
+    };
+    let mut times = Vec::with_capacity(per);
+    for (k, f) in frames.iter().enumerate() {
+        let world = f.pose.world(model);
+        let lift = DAffine3::from_translation(-travel(k));
+        clip.times.push(f.time as f32);
+        clip.travel.push(travel(k));
+        clip.target_of_key.push(k % per);
+        clip.segments.push(
+            model
+                .segments
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let turn = DAffine3::from_quat(f.pose.rotations[i]);
+                    if Some(i) == root {
+                        lift * f.pose.body * s.parent_from_segment * turn
+                    } else {
+                        s.parent_from_segment * turn
+                    }
+                })
+                .collect(),
+        );
+        if k < per {
+            let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
+            let start = Instant::now();
+            let skin = weights.deform(model, &world, &shapes);
+            times.push(start.elapsed().as_secs_f64() * 1e3);
+            let shift = travel(k);
+            clip.skin.push(skin.iter().map(|p| *p - shift).collect());
+            clip.muscles.push(
+                shapes
+                    .iter()
+                    .map(|s| s.mesh().positions.iter().map(|p| *p - shift).collect())
+                    .collect(),
+            );
+        }
+        let target = &clip.skin[k % per];
+        clip.markers.push(
+            model
+                .markers
+                .iter()
+                .map(|m| target.get(m.vertex as usize).copied().unwrap_or(m.position))
+                .collect(),
+        );
+    }
+    let slip = foot_slip(&frames);
+    let summary = AnimationSummary {
+        gait: "walk".into(),
+        frames: frames.len(),
+        frames_per_stride: per,
+        cycles,
+        fps,
+        stride_s: per as f64 / fps,
+        stride_m: stride.length(),
+        ms_per_frame: median(times),
+        weights_s,
+        weights_mb: weights.weight_bytes() as f64 / 1e6,
+        foot_slip_mm: slip.max_mm,
+        foot_slip: slip,
+    };
+    Ok(Animation {
+        clip,
+        summary,
+        frames,
+    })
+}
+
+/// The GLB of `model` with `animation` (or at rest without one).
+pub fn glb(model: &Canonical, animation: Option<&Animation>) -> Result<Vec<u8>, AnimateError> {
+    Ok(crate::glb::write_with(model, animation.map(|a| &a.clip))?)
+}

@@ -1,0 +1,185 @@
+//! `canter animate` and `canter export --format gltf`: a morphed pony walks, the GLB
+//! validates, holds the walk the way stock viewers play it, and reads back as the model.
+
+use crate::gltf_validator::validate;
+use crate::util::{canter, root, stderr, stdout, tempdir};
+use serde_json::Value;
+use std::path::Path;
+
+/// Synthesises a pony and morphs the canonical to its markers in `dir`; returns the
+/// morphed model's path.
+fn morphed_pony(dir: &Path) -> std::path::PathBuf {
+    let o = canter(
+        dir,
+        &[
+            "synth", "--preset", "pony", "--seed", "3", "--out", "target",
+        ],
+    );
+    assert!(o.status.success(), "synth: {}", stderr(&o));
+    let o = canter(
+        dir,
+        &["morph", "--markers", "target/markers.csv", "--out", "m"],
+    );
+    assert!(o.status.success(), "morph: {}", stderr(&o));
+    dir.join("m/morphed.glb")
+}
+
+/// The validator's error count, with its messages on failure.
+fn assert_valid(file: &Path) {
+    let report = validate(file);
+    let issues = &report["issues"];
+    assert_eq!(
+        issues["numErrors"].as_u64(),
+        Some(0),
+        "{}: {}",
+        file.display(),
+        serde_json::to_string_pretty(&issues["messages"]).unwrap_or_default()
+    );
+    assert_eq!(
+        issues["numWarnings"].as_u64(),
+        Some(0),
+        "{}",
+        issues["messages"]
+    );
+}
+
+#[test]
+fn a_morphed_pony_walks_into_a_valid_glb() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let morphed = morphed_pony(d);
+    let o = canter(
+        d,
+        &[
+            "animate",
+            morphed.to_str().expect("utf8"),
+            "--gait",
+            "walk",
+            "--cycles",
+            "3",
+            "--fps",
+            "24",
+            "--out",
+            "walk.glb",
+            "--render",
+            "walk.png",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "animate: {}", stderr(&o));
+    let s: Value = serde_json::from_str(&stdout(&o)).expect("--json");
+    let per = s["frames_per_stride"].as_u64().expect("frames_per_stride");
+    assert_eq!(s["frames"].as_u64(), Some(3 * per + 1), "{s}");
+    let stride = s["stride_s"].as_f64().expect("stride_s");
+    assert!(
+        (0.9..=1.0).contains(&stride),
+        "a pony's stride is 0.9–1.0 s: {s}"
+    );
+    assert!(s["ms_per_frame"].as_f64().is_some_and(|v| v > 0.0), "{s}");
+    assert!(
+        s["foot_slip_mm"].as_f64().is_some_and(|v| v.is_finite()),
+        "{s}"
+    );
+    assert!(d.join("walk.png").exists());
+
+    let walk = d.join("walk.glb");
+    assert_valid(&walk);
+    let bytes = std::fs::read(&walk).expect("walk.glb");
+    // canter reads the walk back as the model at rest.
+    let rest = canter::glb::read(&std::fs::read(&morphed).expect("morphed")).expect("morphed");
+    let back = canter::glb::read(&bytes).expect("walk.glb as a model");
+    assert_eq!(back.segments.len(), rest.segments.len());
+    assert_eq!(
+        back.skin.mesh.positions.len(),
+        rest.skin.mesh.positions.len()
+    );
+    // One animation: TRS keys on every segment, weights keys on the skin.
+    let doc = gltf::Gltf::from_slice(&bytes).expect("gltf").document;
+    let anims: Vec<_> = doc.animations().collect();
+    assert_eq!(anims.len(), 1);
+    let channels: Vec<_> = anims[0].channels().collect();
+    let targets = |name: &str| {
+        channels
+            .iter()
+            .filter(|c| c.target().node().name() == Some(name))
+            .map(|c| format!("{:?}", c.target().property()))
+            .collect::<Vec<_>>()
+    };
+    assert!(targets("segment:l_fore_cannon").contains(&"Rotation".to_string()));
+    assert_eq!(targets("skin"), ["MorphTargetWeights"]);
+    let skin = doc
+        .meshes()
+        .find(|m| m.name() == Some("skin"))
+        .expect("skin mesh");
+    let prim = skin.primitives().next().expect("primitive");
+    assert_eq!(prim.morph_targets().count() as u64, per);
+    assert!(
+        prim.get(&gltf::Semantic::Normals).is_some(),
+        "the skin has normals"
+    );
+    // The longest channel spans the whole walk.
+    let end = channels
+        .iter()
+        .filter_map(|c| c.sampler().input().max())
+        .filter_map(|v| v.as_array().and_then(|a| a.first()).and_then(Value::as_f64))
+        .fold(0.0, f64::max);
+    assert!(
+        (end - (3 * per) as f64 / 24.0).abs() < 1e-4,
+        "ends at {end} s"
+    );
+}
+
+#[test]
+fn export_gltf_writes_every_layer_and_validates() {
+    let tmp = tempdir();
+    let model = root().join("canonical/horse.glb");
+    let o = canter(
+        tmp.path(),
+        &[
+            "export",
+            model.to_str().expect("utf8"),
+            "--format",
+            "gltf",
+            "--out",
+            "h.glb",
+        ],
+    );
+    assert!(o.status.success(), "export: {}", stderr(&o));
+    let file = tmp.path().join("h.glb");
+    assert_valid(&file);
+    let doc = gltf::Gltf::from_slice(&std::fs::read(&file).expect("h.glb"))
+        .expect("gltf")
+        .document;
+    let names: Vec<String> = doc
+        .meshes()
+        .filter_map(|m| m.name().map(String::from))
+        .collect();
+    for prefix in ["skin", "bone:", "muscle:", "tissue:"] {
+        assert!(
+            names.iter().any(|n| n.starts_with(prefix)),
+            "no {prefix} mesh"
+        );
+    }
+    let markers = doc
+        .nodes()
+        .filter(|n| n.name().is_some_and(|s| s.starts_with("marker:")))
+        .count();
+    assert_eq!(markers, 89);
+}
+
+#[test]
+fn animate_refuses_an_unknown_gait_and_a_bad_frame_rate() {
+    let tmp = tempdir();
+    let model = root().join("canonical/horse.glb");
+    let m = model.to_str().expect("utf8");
+    let o = canter(
+        tmp.path(),
+        &["animate", m, "--gait", "gallop", "--out", "x.glb"],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("gallop"), "{}", stderr(&o));
+    let o = canter(tmp.path(), &["animate", m, "--fps", "0", "--out", "x.glb"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--fps"), "{}", stderr(&o));
+    assert!(!tmp.path().join("x.glb").exists());
+}
