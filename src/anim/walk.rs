@@ -4,10 +4,12 @@
 //! stride, and the body is carried so that the hooves in stance stay where they landed.
 //!
 //! Carrying the body: with the joint angles fixed by the curves, the body's forward speed
-//! is the mean backward speed of the hooves on the ground and its height keeps their
-//! mean height at the ground. What is left between one hoof and the others is slip; each
-//! stance limb then takes it up by turning its proximal joint (shoulder or hip) and its
-//! fetlock, found by a few Gauss-Newton steps, and the slip that remains is reported.
+//! is the stance hooves' mean backward speed; its height and pitch are chosen so that
+//! every planted hoof can reach the ground. Each stance limb then holds its hoof where it
+//! landed by turning two joints: a length joint (the fetlock) sets the distance
+//! from the upper joint (shoulder or hip) to the hoof, and the upper joint swings the limb
+//! onto it. What a limb cannot reach within ±30° of its curve is left as slip and
+//! reported ([`foot_slip`]); in swing the corrections return smoothly to the landing.
 
 use super::gait::{JOINTS, Limb, WalkCurves, stride_seconds};
 use super::pose::Pose;
@@ -27,7 +29,8 @@ pub struct Walk {
     joints: Vec<[Vec<(usize, f64)>; 2]>,
     /// The hoof segment of each limb (in [`Limb::ALL`] order) and its ground point there.
     hooves: [(usize, DVec3); 4],
-    /// Upper joint (humerus or femur) and fetlock (p1) of each limb: the stance correction.
+    /// Upper joint (humerus or femur) and length joint (the fetlock: p1) of each limb: the
+    /// stance correction.
     levers: [(usize, usize); 4],
     /// Scapulae (left, right), pelvis, the lumbar segment that bends, the neck base.
     scapulae: [Option<usize>; 2],
@@ -73,6 +76,10 @@ pub struct FootSlip {
     pub mean_mm: f64,
     /// Largest height of a stance hoof's ground point above or below the ground, mm.
     pub max_lift_mm: f64,
+    /// [`FootSlip::max_mm`] of the forelimbs alone, mm.
+    pub fore_max_mm: f64,
+    /// [`FootSlip::max_mm`] of the hindlimbs alone, mm.
+    pub hind_max_mm: f64,
 }
 
 impl Walk {
@@ -117,7 +124,7 @@ impl Walk {
             let (upper, fetlock) = if limb.fore() {
                 ("humerus", "fore_p1")
             } else {
-                ("femur", "tarsus")
+                ("femur", "hind_p1")
             };
             levers[k] = (
                 find(&format!("{}{upper}", limb.side()))?,
@@ -232,13 +239,27 @@ impl Walk {
 
     /// The body's place over one stride on the fine grid (index i at phase i / FINE, the
     /// last equal to the first plus one stride) as (x, y, z, pitch): forward from the
-    /// stance hooves' mean backward speed; height and pitch (about the root joint) the
-    /// least-squares fit that puts the stance hooves on the ground.
-    fn carriage(&self, model: &Canonical) -> Vec<DVec4> {
+    /// stance hooves' mean backward speed; height and pitch (about the root joint) such
+    /// that every planted hoof reaches the ground with its length joint in range, with
+    /// the upper-joint corrections `fix` when given.
+    fn carriage(&self, model: &Canonical, fix: Option<&[[DVec3; 4]]>) -> Vec<DVec4> {
         let n = Self::FINE;
-        let hooves: Vec<[DVec3; 4]> = (0..=n)
-            .map(|i| self.hoof_points(&self.joint_pose(model, i as f64 / n as f64).world(model)))
-            .collect();
+        // Hooves with the length joints at −30°, 0 and +30° (the upper-joint corrections
+        // of `fix` applied): the middle one carries the body, the spread bounds its height.
+        let hooves_with = |b: f64| -> Vec<[DVec3; 4]> {
+            (0..=n)
+                .map(|i| {
+                    let mut pose = self.joint_pose(model, i as f64 / n as f64);
+                    for k in 0..4 {
+                        let a = fix.and_then(|f| f.get(i)).map_or(0.0, |row| row[k].x);
+                        self.lever(model, &mut pose, k, DVec3::new(a, b, 0.0));
+                    }
+                    self.hoof_points(&pose.world(model))
+                })
+                .collect()
+        };
+        let hooves = hooves_with(0.0);
+        let (bent, straight) = (hooves_with(-rad(30.0)), hooves_with(rad(30.0)));
         let mut out = vec![DVec4::ZERO; n + 1];
         for i in 0..n {
             let t = (i as f64 + 0.5) / n as f64;
@@ -253,37 +274,46 @@ impl Walk {
         }
         for (i, o) in out.iter_mut().enumerate() {
             let t = i as f64 / n as f64;
-            // Minimise Σ s (h_y + c − θ d)² over height c and pitch θ, d = h_z − pivot z.
-            let (mut s0, mut s1, mut s2, mut r0, mut r1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            let (mut h, mut w) = (0.0, 0.0);
             for (k, limb) in Limb::ALL.iter().enumerate() {
                 let s = Self::support(*limb, t);
-                let (h, d) = (hooves[i][k].y, hooves[i][k].z - self.pivot.z);
-                s0 += s;
-                s1 += s * d;
-                s2 += s * d * d;
-                r0 += s * h;
-                r1 += s * d * h;
-            }
-            let det = s0 * s2 - s1 * s1;
-            let (c, pitch) = if det > 1e-6 * s0.max(1e-12) * s2.max(1e-12) {
-                ((-r0 * s2 + s1 * r1) / det, (s0 * r1 - s1 * r0) / det)
-            } else if s0 > 0.0 {
-                (-r0 / s0, 0.0)
-            } else {
-                (0.0, 0.0)
-            };
-            let _ = (c, pitch);
-            let (mut sum, mut w) = (0.0, 0.0);
-            for (k, limb) in Limb::ALL.iter().enumerate() {
-                let s = if Self::support(*limb, t) > 0.0 {
-                    1.0
-                } else {
-                    0.0
-                };
-                sum += s * (hooves[i][k].y / 0.01).exp();
+                h += s * hooves[i][k].y;
                 w += s;
             }
-            o.y = if w > 0.0 { -0.01 * (sum / w).ln() } else { 0.0 };
+            let mean = if w > 0.0 { -h / w } else { 0.0 };
+            // Every planted hoof must reach the ground with its length joint in range:
+            // search the smallest pitch (the hooves ahead of the pivot rise by θ·d) for
+            // which the heights that allow it overlap, and take the middle of that range.
+            // With none, the least violating one.
+            // Ranked by (violation, |θ|, distance from the mean height).
+            let mut best: Option<(f64, f64, f64)> = None;
+            let mut pick = (mean, 0.0);
+            for step in 0..=32 {
+                let theta = rad(-8.0 + 0.5 * step as f64);
+                let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+                for (k, limb) in Limb::ALL.iter().enumerate() {
+                    if Self::support(*limb, t) > 0.0 {
+                        let d = hooves[i][k].z - self.pivot.z;
+                        let ys = [bent[i][k].y, hooves[i][k].y, straight[i][k].y];
+                        let top = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                        let bottom = ys.iter().copied().fold(f64::INFINITY, f64::min);
+                        lo = lo.max(-top - theta * d);
+                        hi = hi.min(-bottom - theta * d);
+                    }
+                }
+                if !(lo.is_finite() && hi.is_finite()) {
+                    continue;
+                }
+                let violation = (lo - hi).max(0.0);
+                let c = 0.5 * (lo + hi);
+                let key = (violation, theta.abs(), (c - mean).abs());
+                if best.is_none_or(|b| key < b) {
+                    best = Some(key);
+                    pick = (c, theta);
+                }
+            }
+            o.y = pick.0;
+            o.w = pick.1;
         }
         out
     }
@@ -296,66 +326,60 @@ impl Walk {
         let i = (u.floor() as usize).min(n - 1);
         let p = grid[i].lerp(grid[i + 1], u - i as f64)
             + DVec4::new(stride.x, 0.0, stride.z, 0.0) * t.div_euclid(1.0);
-        // Pitch θ lowers the hooves ahead of the pivot by θ·d (a turn about −X).
+        // Pitch θ raises a hoof ahead of the pivot by θ·d: a turn about −X.
         DAffine3::from_translation(DVec3::new(p.x, p.y, p.z) + self.pivot)
             * DAffine3::from_rotation_x(-p.w)
             * DAffine3::from_translation(-self.pivot)
     }
 
     /// The pose at stride phase `t` with the body carried and the stance corrections.
-    fn pose_at(&self, model: &Canonical, grid: &[DVec4], fix: &[[(f64, f64); 4]], t: f64) -> Pose {
+    fn pose_at(&self, model: &Canonical, grid: &[DVec4], fix: &[[DVec3; 4]], t: f64) -> Pose {
         let mut pose = self.joint_pose(model, t);
         pose.body = self.carried(grid, t);
         let n = fix.len() - 1;
         let u = t.rem_euclid(1.0) * n as f64;
         let i = (u.floor() as usize).min(n - 1);
         let f = u - i as f64;
-        for (k, (&(a0, b0), &(a1, b1))) in fix[i].iter().zip(&fix[i + 1]).enumerate() {
-            self.lever(model, &mut pose, k, a0 + (a1 - a0) * f, b0 + (b1 - b0) * f);
+        for (k, (t0, t1)) in fix[i].iter().zip(&fix[i + 1]).enumerate() {
+            self.lever(model, &mut pose, k, t0.lerp(*t1, f));
         }
         pose
     }
 
-    /// Turns limb `k`'s upper joint by `a` and its fetlock by `b` (radians, forward −).
-    fn lever(&self, model: &Canonical, pose: &mut Pose, k: usize, a: f64, b: f64) {
-        let (upper, fetlock) = self.levers[k];
-        Self::turn(model, pose, Some(upper), DVec3::X, a);
-        Self::turn(model, pose, Some(fetlock), DVec3::X, b);
+    /// Turns limb `k`'s upper joint by `a` and its length joint by `b` (radians, about the
+    /// lateral axis).
+    fn lever(&self, model: &Canonical, pose: &mut Pose, k: usize, turn: DVec3) {
+        let (upper, length) = self.levers[k];
+        Self::turn(model, pose, Some(upper), DVec3::X, turn.x);
+        Self::turn(model, pose, Some(upper), DVec3::Z, turn.z);
+        Self::turn(model, pose, Some(length), DVec3::X, turn.y);
     }
 
-    /// The stance corrections on the fine grid: in stance, the upper joint and fetlock
-    /// angles that keep the hoof where it landed; in swing, a smooth return to the angles
-    /// it lands with, chosen so that the stance corrections average zero (the curves are
-    /// kept as far as the ground allows). Periodic over the stride.
-    fn corrections(&self, model: &Canonical, grid: &[DVec4]) -> Vec<[(f64, f64); 4]> {
+    /// The stance corrections on the fine grid: in stance, the upper and length joint
+    /// turns that keep the hoof where the curves landed it; in swing, a smooth return to
+    /// the turns it lands with. Periodic over the stride.
+    fn corrections(&self, model: &Canonical, grid: &[DVec4]) -> Vec<[DVec3; 4]> {
         let n = Self::FINE;
-        let mut fix = vec![[(0.0, 0.0); 4]; n + 1];
+        let mut fix = vec![[DVec3::ZERO; 4]; n + 1];
         for (k, limb) in Limb::ALL.iter().enumerate() {
-            let hoof = |t: f64, a: f64, b: f64| {
+            let hoof = |t: f64| {
                 let mut p = self.joint_pose(model, t);
                 p.body = self.carried(grid, t);
-                self.lever(model, &mut p, k, a, b);
                 let (s, q) = self.hooves[k];
                 p.world(model)[s].transform_point3(q)
             };
             // Grid indices of this limb's stance, from touchdown, and its swing.
             let start = (limb.footfall() * n as f64).round() as usize;
             let stance_n = (limb.duty() * n as f64).round() as usize;
-            let mut a_land = 0.0;
-            let mut solved = vec![(0.0, 0.0); stance_n];
-            for _ in 0..3 {
-                let t0 = start as f64 / n as f64;
-                let p = hoof(t0, a_land, 0.0);
-                let target = DVec3::new(p.x, 0.0, p.z);
-                for (j, slot) in solved.iter_mut().enumerate() {
-                    let t = (start + j) as f64 / n as f64;
-                    *slot = self.reach(model, grid, k, t, target);
-                }
-                let mean = solved.iter().map(|s| s.0).sum::<f64>() / stance_n.max(1) as f64;
-                a_land -= mean;
-            }
-            let (a_land, b_land) = solved.first().copied().unwrap_or_default();
-            let (a_lift, b_lift) = solved.last().copied().unwrap_or_default();
+            // The hoof lands where the curves put it, and stays there.
+            let t0 = start as f64 / n as f64;
+            let p = hoof(t0);
+            let target = DVec3::new(p.x, 0.0, p.z);
+            let solved: Vec<DVec3> = (0..stance_n)
+                .map(|j| self.reach(model, grid, k, (start + j) as f64 / n as f64, target))
+                .collect();
+            let land = solved.first().copied().unwrap_or_default();
+            let lift = solved.last().copied().unwrap_or_default();
             let swing_n = n - stance_n;
             for (i, row) in fix.iter_mut().enumerate().take(n) {
                 let j = (i + n - start) % n;
@@ -364,10 +388,7 @@ impl Walk {
                 } else {
                     let s = (j - stance_n) as f64 / swing_n.max(1) as f64;
                     let s = s * s * (3.0 - 2.0 * s);
-                    (
-                        a_lift + (a_land - a_lift) * s,
-                        b_lift + (b_land - b_lift) * s,
-                    )
+                    lift.lerp(land, s)
                 };
             }
             fix[n][k] = fix[0][k];
@@ -375,26 +396,19 @@ impl Walk {
         fix
     }
 
-    /// The upper joint and fetlock turns (a, b) that put limb `k`'s hoof at `target` at
-    /// stride phase `t`, in the sagittal plane: the fetlock sets the distance from the
-    /// upper joint to the hoof (bisection, within ±30°), then the upper joint swings the
-    /// limb onto the target. Out of reach, the fetlock stops at its limit and the hoof
+    /// The upper and length joint turns (a, b) that put limb `k`'s hoof at `target` at
+    /// stride phase `t`, in the sagittal plane: the length joint sets the distance from
+    /// the upper joint to the hoof (within ±30°), then the upper joint swings the limb onto
+    /// the target. Out of reach, the limb goes as long (or short) as it can and the hoof
     /// falls short: that is the slip reported.
-    fn reach(
-        &self,
-        model: &Canonical,
-        grid: &[DVec4],
-        k: usize,
-        t: f64,
-        target: DVec3,
-    ) -> (f64, f64) {
+    fn reach(&self, model: &Canonical, grid: &[DVec4], k: usize, t: f64, target: DVec3) -> DVec3 {
         let (upper, _) = self.levers[k];
         let mut base = self.joint_pose(model, t);
         base.body = self.carried(grid, t);
         let (s, q) = self.hooves[k];
         let hoof_with = |b: f64| {
             let mut p = base.clone();
-            self.lever(model, &mut p, k, 0.0, b);
+            self.lever(model, &mut p, k, DVec3::new(0.0, b, 0.0));
             let w = p.world(model);
             (w[upper].translation, w[s].transform_point3(q))
         };
@@ -402,29 +416,74 @@ impl Walk {
         let (joint, _) = hoof_with(0.0);
         let want = yz(target - joint).length();
         let reach = |b: f64| yz(hoof_with(b).1 - joint).length() - want;
-        let (mut lo, mut hi) = (-rad(30.0), rad(30.0));
-        let (flo, fhi) = (reach(lo), reach(hi));
-        let b = if flo.signum() == fhi.signum() {
-            if flo.abs() < fhi.abs() { lo } else { hi }
-        } else {
-            let mut flo = flo;
+        let (lo, hi) = (-rad(30.0), rad(30.0));
+        // The limb is longest near straight: find that angle (golden section), then the
+        // root of `reach` on each side of it, and keep the one nearer the curve's angle.
+        let g = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut x0, mut x1) = (lo, hi);
+        for _ in 0..30 {
+            let (c, d) = (x1 - g * (x1 - x0), x0 + g * (x1 - x0));
+            if reach(c) > reach(d) {
+                x1 = d;
+            } else {
+                x0 = c;
+            }
+        }
+        let longest = 0.5 * (x0 + x1);
+        let root = |mut a: f64, mut b: f64| -> Option<f64> {
+            let fa = reach(a);
+            if fa.signum() == reach(b).signum() {
+                return None;
+            }
             for _ in 0..30 {
-                let mid = 0.5 * (lo + hi);
-                let f = reach(mid);
-                if f.signum() == flo.signum() {
-                    lo = mid;
-                    flo = f;
+                let m = 0.5 * (a + b);
+                if reach(m).signum() == fa.signum() {
+                    a = m;
                 } else {
-                    hi = mid;
+                    b = m;
                 }
             }
-            0.5 * (lo + hi)
+            Some(0.5 * (a + b))
+        };
+        let b = if reach(longest) <= 0.0 {
+            // Out of reach: as long as the limb gets, which changes smoothly.
+            longest
+        } else {
+            match (root(lo, longest), root(longest, hi)) {
+                (Some(x), Some(y)) => {
+                    if x.abs() < y.abs() {
+                        x
+                    } else {
+                        y
+                    }
+                }
+                (Some(x), None) | (None, Some(x)) => x,
+                // Too long even bent to the limit: as short as it gets.
+                (None, None) => {
+                    if reach(lo) < reach(hi) {
+                        lo
+                    } else {
+                        hi
+                    }
+                }
+            }
         };
         let u = yz(hoof_with(b).1 - joint);
         let v = yz(target - joint);
         // The turn about +X taking u to v: (y, z) rotates as (y cos φ − z sin φ, y sin φ + z cos φ).
         let a = (u.x * v.y - u.y * v.x).atan2(u.x * v.x + u.y * v.y);
-        (a, b)
+        // Then sideways: a turn c about the body's long axis at the upper joint moves the
+        // hoof across by about c times its depth below the joint.
+        let mut turn = DVec3::new(a, b, 0.0);
+        for _ in 0..2 {
+            let mut p = base.clone();
+            self.lever(model, &mut p, k, turn);
+            let w = p.world(model);
+            let hoof = w[s].transform_point3(q);
+            let depth = (w[upper].translation.y - hoof.y).max(0.1);
+            turn.z += (target.x - hoof.x) / depth;
+        }
+        turn
     }
 
     /// `cycles` strides sampled at `fps` frames per second (the last frame closes the
@@ -432,7 +491,10 @@ impl Walk {
     /// `fps`; the stride is rounded to a whole number of frames.
     pub fn frames(&self, model: &Canonical, cycles: u32, fps: f64) -> Vec<WalkFrame> {
         let per = self.frames_per_stride(fps);
-        let grid = self.carriage(model);
+        // Twice: the upper-joint corrections change the hooves' heights, so the body's
+        // height is fitted again with them before the final corrections.
+        let first = self.corrections(model, &self.carriage(model, None));
+        let grid = self.carriage(model, Some(&first));
         let fix = self.corrections(model, &grid);
         let total = per * cycles.max(1) as usize;
         (0..=total)
@@ -470,6 +532,7 @@ impl Walk {
 pub fn foot_slip(frames: &[WalkFrame]) -> FootSlip {
     let mut landed: [Option<DVec3>; 4] = [None; 4];
     let (mut max, mut sum, mut n, mut lift) = (0.0f64, 0.0, 0usize, 0.0f64);
+    let mut by_limb = [0.0f64; 4];
     for f in frames {
         for (k, slot) in landed.iter_mut().enumerate() {
             if !f.stance[k] {
@@ -480,6 +543,7 @@ pub fn foot_slip(frames: &[WalkFrame]) -> FootSlip {
             let start = *slot.get_or_insert(p);
             let d = DVec3::new(p.x - start.x, 0.0, p.z - start.z).length();
             max = max.max(d);
+            by_limb[k] = by_limb[k].max(d);
             sum += d;
             n += 1;
             lift = lift.max(p.y.abs());
@@ -489,5 +553,7 @@ pub fn foot_slip(frames: &[WalkFrame]) -> FootSlip {
         max_mm: max * 1e3,
         mean_mm: if n > 0 { sum / n as f64 * 1e3 } else { 0.0 },
         max_lift_mm: lift * 1e3,
+        fore_max_mm: by_limb[1].max(by_limb[3]) * 1e3,
+        hind_max_mm: by_limb[0].max(by_limb[2]) * 1e3,
     }
 }
