@@ -557,3 +557,48 @@ pub fn foot_slip(frames: &[WalkFrame]) -> FootSlip {
         hind_max_mm: by_limb[0].max(by_limb[2]) * 1e3,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> Canonical {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
+        crate::glb::read(&std::fs::read(path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn the_canonical_walks_with_its_hooves_held_and_the_loop_closed() {
+        let m = model();
+        let walk = Walk::new(&m).unwrap();
+        assert!((1.1..=1.2).contains(&walk.stride_s), "{}", walk.stride_s);
+        let frames = walk.frames(&m, 2, 30.0);
+        let per = walk.frames_per_stride(30.0);
+        assert_eq!(frames.len(), 2 * per + 1);
+        let slip = foot_slip(&frames);
+        assert!(slip.max_mm < 30.0 && slip.mean_mm < 8.0, "{slip:?}");
+        for f in &frames {
+            let down = f.stance.iter().filter(|s| **s).count();
+            assert!(
+                (2..=3).contains(&down),
+                "{} feet down at {} s",
+                down,
+                f.time
+            );
+        }
+        // One stride later the pose repeats, one stride further on.
+        let (a, b) = (&frames[0], &frames[per]);
+        let stride = b.pose.body.translation - a.pose.body.translation;
+        assert!(
+            stride.z > 0.5 && stride.x.abs() < 1e-6 && stride.y.abs() < 1e-6,
+            "{stride}"
+        );
+        for (p, q) in a.pose.rotations.iter().zip(&b.pose.rotations) {
+            assert!(p.dot(*q).abs() > 1.0 - 1e-9);
+        }
+        // The swinging forefoot clears the ground.
+        let lf = Limb::ALL.iter().position(|l| *l == Limb::LeftFore).unwrap();
+        let top = frames.iter().map(|f| f.hooves[lf].y).fold(0.0, f64::max);
+        assert!(top > 0.08, "left fore lifts only {top} m");
+    }
+}

@@ -1,0 +1,77 @@
+//! Benchmarks of posing the skin (§5.2) on the 84,782-vertex canonical: one walk frame
+//! from the precomputed weight rows (target: under 16 ms median on two cores, real time
+//! at 60 fps), the same frame by solving and evaluating every zone interpolant anew (what
+//! the weights replace), and building the weights once per model. The weights' memory
+//! (target: under 500 MB) is printed before the runs. Run: `cargo bench --bench anim`.
+
+use canter::anim::SkinWeights;
+use canter::anim::walk::Walk;
+use canter::model::MuscleShape;
+use canter::morph::skin::{SkinOptions, SkinRbf, Targets};
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::DVec3;
+
+fn anim(c: &mut Criterion) {
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb"))
+        .expect("artifact");
+    let model = canter::glb::read(&bytes).expect("load");
+    let options = SkinOptions::paper(&model);
+    let weights = SkinWeights::new(&model, options).expect("weights");
+    println!(
+        "weights: {:.1} MB in {} columns over {} vertices",
+        weights.weight_bytes() as f64 / 1e6,
+        weights.columns(),
+        model.skin.mesh.positions.len()
+    );
+    let walk = Walk::new(&model).expect("walk");
+    let frames = walk.frames(&model, 1, 30.0);
+    // Mid-stance of the left fore: every limb away from rest.
+    let pose = &frames[frames.len() * 2 / 5].pose;
+    let world = pose.world(&model);
+    let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
+    let mut out = vec![DVec3::ZERO; model.skin.mesh.positions.len()];
+
+    let mut g = c.benchmark_group("anim");
+    g.sample_size(30);
+    g.bench_function("skin_frame", |b| {
+        b.iter(|| weights.deform_into(&model, &world, &shapes, &mut out))
+    });
+    g.bench_function("frame_with_muscles", |b| {
+        b.iter(|| {
+            let w = pose.world(&model);
+            let s: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&w)).collect();
+            weights.deform_into(&model, &w, &s, &mut out)
+        })
+    });
+    // The same skin by the morph's route: solve 19 zones for the posed feature points,
+    // then evaluate every interpolant at its vertices.
+    let rbf = SkinRbf::new(&model, options).expect("rbf");
+    let rest = &model.skin.mesh.positions;
+    let rest_world = model.rest_transforms();
+    let rest_shapes: Vec<MuscleShape> =
+        model.muscles.iter().map(|m| m.shape(&rest_world)).collect();
+    let features: Vec<DVec3> = model
+        .features
+        .iter()
+        .map(|f| {
+            let moved = f.anchor.position(&world, &shapes, &model.tissues)
+                - f.anchor.position(&rest_world, &rest_shapes, &model.tissues);
+            rest[f.vertex as usize] + moved
+        })
+        .collect();
+    let targets = Targets {
+        features,
+        markers: vec![DVec3::ZERO; model.markers.len()],
+    };
+    g.bench_function("solve_and_evaluate_frame", |b| {
+        b.iter(|| rbf.morph(&targets).expect("skin"))
+    });
+    g.sample_size(10);
+    g.bench_function("build_weights", |b| {
+        b.iter(|| SkinWeights::new(&model, options).expect("weights"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, anim);
+criterion_main!(benches);
