@@ -2,6 +2,7 @@
 
 pub mod gait;
 pub mod pose;
+pub mod rest;
 pub mod walk;
 pub mod weights;
 

@@ -30,6 +30,13 @@ pub struct AnimateArgs {
     /// Also render four frames of the first stride, side by side, to this PNG.
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// The canonical whose standing pose the model is brought to first (default:
+    /// canonical/horse.glb).
+    #[arg(long)]
+    pub canonical: Option<PathBuf>,
+    /// Walk from the pose the model stands in, without rest-state normalisation.
+    #[arg(long)]
+    pub no_normalise: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -47,9 +54,19 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         anyhow::bail!("--cycles {}: give 1 to 100 strides", args.cycles);
     }
     let model = paths::load_model(&args.model)?;
-    let animation =
-        crate::export::gltf::walk(&model, SkinOptions::paper(&model), args.cycles, args.fps)
-            .with_context(|| format!("cannot animate {}", args.model.display()))?;
+    let options = SkinOptions::paper(&model);
+    let cannot = || format!("cannot animate {}", args.model.display());
+    let (model, rest) = if args.no_normalise {
+        (model, None)
+    } else {
+        let canonical = paths::load_model(&paths::canonical_model(args.canonical.as_deref()))?;
+        let (m, change) =
+            crate::export::gltf::normalised(&model, &canonical, options).with_context(cannot)?;
+        (m, Some(change))
+    };
+    let mut animation =
+        crate::export::gltf::walk(&model, options, args.cycles, args.fps).with_context(cannot)?;
+    animation.summary.rest = rest;
     let bytes = crate::export::gltf::glb(&model, Some(&animation))?;
     paths::write_atomic(&args.out, &bytes)?;
     if let Some(png) = &args.render {
@@ -85,6 +102,19 @@ fn print_summary(
         s.stride_s,
         s.stride_m
     )?;
+    if let Some(r) = &s.rest {
+        let (way, mm) = if r.lowered_m >= 0.0 {
+            ("lowered", r.lowered_m * 1e3)
+        } else {
+            ("raised", -r.lowered_m * 1e3)
+        };
+        writeln!(
+            out,
+            "  rest state: {} limb joints brought to the canonical's standing angles (largest turn {:.1}°), {way} {mm:.0} mm onto the ground",
+            r.joints.len(),
+            r.max_degrees,
+        )?;
+    }
     writeln!(
         out,
         "  skin per frame {:.2} ms (median); weights {:.0} MB, built in {:.2} s",

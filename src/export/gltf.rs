@@ -14,6 +14,7 @@
 //! interpolation avoids.
 
 use crate::anim::SkinWeights;
+use crate::anim::rest::RestChange;
 use crate::anim::walk::{FootSlip, Walk, WalkError, foot_slip};
 use crate::glb::Clip;
 use crate::model::{Canonical, MuscleShape};
@@ -66,6 +67,8 @@ pub struct AnimationSummary {
     pub foot_slip_mm: f64,
     /// The slip in full.
     pub foot_slip: FootSlip,
+    /// Rest-state normalisation before the walk (none when skipped).
+    pub rest: Option<RestChange>,
 }
 
 /// An animated model ready to encode.
@@ -96,8 +99,23 @@ fn median(mut v: Vec<f64>) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
+/// `model` brought to `canonical`'s standing pose (§5.2 rest-state normalisation), ready
+/// to animate, and what changed.
+pub fn normalised(
+    model: &Canonical,
+    canonical: &Canonical,
+    options: SkinOptions,
+) -> Result<(Canonical, RestChange), AnimateError> {
+    if model.skin.mesh.positions.is_empty() {
+        return Err(AnimateError::NoSkin);
+    }
+    let weights = SkinWeights::new(model, options)?;
+    Ok(crate::anim::rest::normalise(model, canonical, &weights))
+}
+
 /// Walks `model` for `cycles` strides at `fps` (§5.2): poses from [`Walk`], the skin from
 /// precomputed weights with `options`, the muscles reshaped (volume kept) in every frame.
+/// The model walks from the pose it stands in: normalise it first ([`normalised`]).
 pub fn walk(
     model: &Canonical,
     options: SkinOptions,
@@ -185,6 +203,7 @@ pub fn walk(
         weights_mb: weights.weight_bytes() as f64 / 1e6,
         foot_slip_mm: slip.max_mm,
         foot_slip: slip,
+        rest: None,
     };
     Ok(Animation {
         clip,
