@@ -32,6 +32,15 @@ impl Pose {
         }
     }
 
+    /// Turns segment `segment` by `angle` radians about the world axis `axis` as it lies
+    /// in the rest pose (through the segment's joint), on top of what it already has.
+    pub fn turn(&mut self, model: &Canonical, segment: usize, axis: DVec3, angle: f64) {
+        if let (Some(r), Some(s)) = (self.rotations.get_mut(segment), model.segments.get(segment)) {
+            let local = s.world_from_segment.matrix3.transpose() * axis;
+            *r = (*r * DQuat::from_axis_angle(local.normalize_or(DVec3::X), angle)).normalize();
+        }
+    }
+
     /// World transform of every segment in this pose (parents before children, as the
     /// model stores them): world = parent world · rest parent-from-segment · rotation.
     pub fn world(&self, model: &Canonical) -> Vec<DAffine3> {

@@ -9,7 +9,7 @@ use super::gait::{JOINTS, Limb};
 use super::pose::{Pose, baked};
 use super::weights::SkinWeights;
 use crate::model::{Canonical, MuscleShape};
-use glam::{DAffine3, DQuat, DVec3};
+use glam::{DAffine3, DVec3};
 
 /// One joint brought to the canonical's standing angle.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -99,10 +99,7 @@ pub fn normalise(
             continue;
         }
         // Turning about world +X by φ changes the sagittal angle by −φ.
-        let local = seg.world_from_segment.matrix3.transpose() * DVec3::X;
-        pose.rotations[s] = (pose.rotations[s]
-            * DQuat::from_axis_angle(local.normalize_or(DVec3::X), -delta))
-        .normalize();
+        pose.turn(model, s, DVec3::X, -delta);
         joints.push(JointChange {
             segment: seg.name.clone(),
             degrees: delta.to_degrees(),

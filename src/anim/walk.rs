@@ -14,7 +14,7 @@
 use super::gait::{JOINTS, Limb, WalkCurves, stride_seconds};
 use super::pose::Pose;
 use crate::model::Canonical;
-use glam::{DAffine3, DQuat, DVec3, DVec4};
+use glam::{DAffine3, DVec3, DVec4};
 
 /// Degrees to radians.
 fn rad(deg: f64) -> f64 {
@@ -159,14 +159,12 @@ impl Walk {
         })
     }
 
-    /// Turns `segment` of `pose` by `angle` about the world axis `axis` as it is at rest.
+    /// Turns `segment` of `pose` (if any) by `angle` about the world axis `axis` as it is
+    /// at rest.
     fn turn(model: &Canonical, pose: &mut Pose, segment: Option<usize>, axis: DVec3, angle: f64) {
-        let Some(s) = segment else { return };
-        let (Some(r), Some(seg)) = (pose.rotations.get_mut(s), model.segments.get(s)) else {
-            return;
-        };
-        let local = seg.world_from_segment.matrix3.transpose() * axis;
-        *r = (*r * DQuat::from_axis_angle(local.normalize_or(DVec3::X), angle)).normalize();
+        if let Some(s) = segment {
+            pose.turn(model, s, axis, angle);
+        }
     }
 
     /// The joint angles at stride phase `t` (0 = left hind contact), body at rest.
