@@ -1,6 +1,7 @@
 //! `canter demo`: the main job on the bundled examples. Load the canonical horse, print its
 //! summary and render it; replay the recorded digitization of a 1:9 scale model through
-//! the serial decoder; morph the components to those points and to a pony's tape sheet.
+//! the serial decoder; morph the components to those points and to a pony's tape sheet;
+//! walk the pony (an animated GLB and a strip of frames).
 
 use super::args::DemoArgs;
 use super::paths;
@@ -143,6 +144,20 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         paths::write_atomic(&file, &png)?;
         writeln!(out, "wrote {}", file.display())?;
     }
+    // Animation (§5.2): the tape pony, brought to the canonical's stance, walks.
+    let pony = a.out.join("pony-tape");
+    let walk = super::animate::AnimateArgs {
+        model: pony.join("morphed.glb"),
+        gait: "walk".into(),
+        cycles: 2,
+        fps: 30.0,
+        out: pony.join("walk.glb"),
+        render: Some(pony.join("walk.png")),
+        canonical: Some(path.clone()),
+        no_normalise: false,
+        json: false,
+    };
+    super::animate::run(&walk, out)?;
     writeln!(
         out,
         "demo finished in {:.1} s",
