@@ -139,13 +139,17 @@ fn journal_count(dir: &Path, event: &str) -> usize {
 fn capture(t: &Tmux, dir: &Path, n: usize) {
     t.keys(&["Enter"]);
     let start = Instant::now();
+    let mut pressed = 1;
     while journal_count(dir, "capture") < n {
-        if start.elapsed() > Duration::from_secs(2) {
-            // A press the host did not see (like an operator's): press again.
+        // A press the host did not see (like an operator's): press again, once the host
+        // has had time for the first even on a loaded two-core machine (an early second
+        // press would capture the next marker too).
+        if start.elapsed() > Duration::from_secs(5 * pressed) {
             t.keys(&["Enter"]);
+            pressed += 1;
         }
         assert!(
-            start.elapsed() < Duration::from_secs(15),
+            start.elapsed() < Duration::from_secs(20),
             "capture {n} never came; screen:\n{}",
             t.screen()
         );
