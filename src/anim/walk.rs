@@ -5,7 +5,8 @@
 //!
 //! Carrying the body: with the joint angles fixed by the curves, the body's forward speed
 //! is the stance hooves' mean backward speed; its height and pitch are chosen so that
-//! every planted hoof can reach the ground. Each stance limb then holds its hoof where it
+//! every planted hoof can reach the ground, then refined (height, pitch and roll) by what
+//! the planted hooves still miss. Each stance limb then holds its hoof where it
 //! landed by turning two joints: a length joint (the fetlock) sets the distance
 //! from the upper joint (shoulder or hip) to the hoof, and the upper joint swings the limb
 //! onto it. What a limb cannot reach within ±30° of its curve is left as slip and
@@ -14,7 +15,51 @@
 use super::gait::{JOINTS, Limb, WalkCurves, stride_seconds};
 use super::pose::Pose;
 use crate::model::Canonical;
-use glam::{DAffine3, DVec3, DVec4};
+use glam::{DAffine3, DVec3};
+
+/// The body's carriage at one phase: position (x, y, z), pitch and roll (radians) about
+/// the root joint.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Carry {
+    x: f64,
+    y: f64,
+    z: f64,
+    /// Turn about −X: raises what is ahead of the pivot.
+    w: f64,
+    /// Turn about +Z: raises the left side.
+    roll: f64,
+}
+
+impl Carry {
+    const ZERO: Carry = Carry {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 0.0,
+        roll: 0.0,
+    };
+
+    fn new(x: f64, y: f64, z: f64, w: f64) -> Carry {
+        Carry {
+            x,
+            y,
+            z,
+            w,
+            roll: 0.0,
+        }
+    }
+
+    fn lerp(self, o: Carry, f: f64) -> Carry {
+        let l = |a: f64, b: f64| a + (b - a) * f;
+        Carry {
+            x: l(self.x, o.x),
+            y: l(self.y, o.y),
+            z: l(self.z, o.z),
+            w: l(self.w, o.w),
+            roll: l(self.roll, o.roll),
+        }
+    }
+}
 
 /// Degrees to radians.
 fn rad(deg: f64) -> f64 {
@@ -240,7 +285,7 @@ impl Walk {
     /// stance hooves' mean backward speed; height and pitch (about the root joint) such
     /// that every planted hoof reaches the ground with its length joint in range, with
     /// the upper-joint corrections `fix` when given.
-    fn carriage(&self, model: &Canonical, fix: Option<&[[DVec3; 4]]>) -> Vec<DVec4> {
+    fn carriage(&self, model: &Canonical, fix: Option<&[[DVec3; 4]]>) -> Vec<Carry> {
         let n = Self::FINE;
         // Hooves with the length joints at −30°, 0 and +30° (the upper-joint corrections
         // of `fix` applied): the middle one carries the body, the spread bounds its height.
@@ -258,7 +303,7 @@ impl Walk {
         };
         let hooves = hooves_with(0.0);
         let (bent, straight) = (hooves_with(-rad(30.0)), hooves_with(rad(30.0)));
-        let mut out = vec![DVec4::ZERO; n + 1];
+        let mut out = vec![Carry::ZERO; n + 1];
         for i in 0..n {
             let t = (i as f64 + 0.5) / n as f64;
             let (mut v, mut w) = (DVec3::ZERO, 0.0);
@@ -268,7 +313,8 @@ impl Walk {
                 w += s;
             }
             let step = if w > 0.0 { v / w } else { DVec3::ZERO };
-            out[i + 1] = out[i] + DVec4::new(step.x, 0.0, step.z, 0.0);
+            let prev = out[i];
+            out[i + 1] = Carry::new(prev.x + step.x, 0.0, prev.z + step.z, 0.0);
         }
         for (i, o) in out.iter_mut().enumerate() {
             let t = i as f64 / n as f64;
@@ -317,21 +363,27 @@ impl Walk {
     }
 
     /// The body's placement at stride phase `t` (any real) from the fine grid `grid`.
-    fn carried(&self, grid: &[DVec4], t: f64) -> DAffine3 {
+    fn carried(&self, grid: &[Carry], t: f64) -> DAffine3 {
         let n = grid.len() - 1;
-        let stride = grid[n] - grid[0];
+        let lap = t.div_euclid(1.0);
         let u = t.rem_euclid(1.0) * n as f64;
         let i = (u.floor() as usize).min(n - 1);
-        let p = grid[i].lerp(grid[i + 1], u - i as f64)
-            + DVec4::new(stride.x, 0.0, stride.z, 0.0) * t.div_euclid(1.0);
-        // Pitch θ raises a hoof ahead of the pivot by θ·d: a turn about −X.
-        DAffine3::from_translation(DVec3::new(p.x, p.y, p.z) + self.pivot)
+        let p = grid[i].lerp(grid[i + 1], u - i as f64);
+        let at = DVec3::new(
+            p.x + (grid[n].x - grid[0].x) * lap,
+            p.y,
+            p.z + (grid[n].z - grid[0].z) * lap,
+        );
+        // Pitch θ raises a hoof ahead of the pivot by θ·d (a turn about −X); roll ρ raises
+        // the left side by ρ·x (a turn about +Z).
+        DAffine3::from_translation(at + self.pivot)
+            * DAffine3::from_rotation_z(p.roll)
             * DAffine3::from_rotation_x(-p.w)
             * DAffine3::from_translation(-self.pivot)
     }
 
     /// The pose at stride phase `t` with the body carried and the stance corrections.
-    fn pose_at(&self, model: &Canonical, grid: &[DVec4], fix: &[[DVec3; 4]], t: f64) -> Pose {
+    fn pose_at(&self, model: &Canonical, grid: &[Carry], fix: &[[DVec3; 4]], t: f64) -> Pose {
         let mut pose = self.joint_pose(model, t);
         pose.body = self.carried(grid, t);
         let n = fix.len() - 1;
@@ -356,7 +408,7 @@ impl Walk {
     /// The stance corrections on the fine grid: in stance, the upper and length joint
     /// turns that keep the hoof where the curves landed it; in swing, a smooth return to
     /// the turns it lands with. Periodic over the stride.
-    fn corrections(&self, model: &Canonical, grid: &[DVec4]) -> Vec<[DVec3; 4]> {
+    fn corrections(&self, model: &Canonical, grid: &[Carry]) -> Vec<[DVec3; 4]> {
         let n = Self::FINE;
         let mut fix = vec![[DVec3::ZERO; 4]; n + 1];
         for (k, limb) in Limb::ALL.iter().enumerate() {
@@ -399,7 +451,7 @@ impl Walk {
     /// the upper joint to the hoof (within ±30°), then the upper joint swings the limb onto
     /// the target. Out of reach, the limb goes as long (or short) as it can and the hoof
     /// falls short: that is the slip reported.
-    fn reach(&self, model: &Canonical, grid: &[DVec4], k: usize, t: f64, target: DVec3) -> DVec3 {
+    fn reach(&self, model: &Canonical, grid: &[Carry], k: usize, t: f64, target: DVec3) -> DVec3 {
         let (upper, _) = self.levers[k];
         let mut base = self.joint_pose(model, t);
         base.body = self.carried(grid, t);
@@ -488,12 +540,52 @@ impl Walk {
     /// loop: it is the first frame of the next stride). Frame times are whole frames at
     /// `fps`; the stride is rounded to a whole number of frames.
     pub fn frames(&self, model: &Canonical, cycles: u32, fps: f64) -> Vec<WalkFrame> {
+        const ROUNDS: usize = 4;
         let per = self.frames_per_stride(fps);
         // Twice: the upper-joint corrections change the hooves' heights, so the body's
         // height is fitted again with them before the final corrections.
         let first = self.corrections(model, &self.carriage(model, None));
-        let grid = self.carriage(model, Some(&first));
-        let fix = self.corrections(model, &grid);
+        let mut grid = self.carriage(model, Some(&first));
+        let mut fix = self.corrections(model, &grid);
+        // Then where planted hooves still miss the ground, move the body by the least-
+        // squares height, pitch and roll that would put them on it (pitch and roll kept
+        // small when two hooves leave them free), smoothed so the body does not jitter,
+        // and correct the limbs again; a few rounds.
+        for _ in 0..ROUNDS {
+            let n = Self::FINE;
+            let shift: Vec<DVec3> = (0..n)
+                .map(|i| {
+                    let t = i as f64 / n as f64;
+                    let world = self.pose_at(model, &grid, &fix, t).world(model);
+                    let hooves = self.hoof_points(&world);
+                    let mut a = glam::DMat3::from_diagonal(DVec3::new(0.0, 0.09, 0.09));
+                    let mut b = DVec3::ZERO;
+                    for (k, limb) in Limb::ALL.iter().enumerate() {
+                        if Self::planted(*limb, t) {
+                            let h = hooves[k];
+                            let r = DVec3::new(1.0, h.z - self.pivot.z, h.x - self.pivot.x);
+                            a += glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z);
+                            b -= r * h.y;
+                        }
+                    }
+                    if a.determinant().abs() > 1e-12 {
+                        a.inverse() * b
+                    } else {
+                        DVec3::ZERO
+                    }
+                })
+                .collect();
+            for i in 0..n {
+                let near: DVec3 = (0..7).map(|d| shift[(i + n + d - 3) % n]).sum::<DVec3>() / 7.0;
+                grid[i].y += near.x;
+                grid[i].w = (grid[i].w + near.y).clamp(-rad(8.0), rad(8.0));
+                grid[i].roll = (grid[i].roll + near.z).clamp(-rad(8.0), rad(8.0));
+            }
+            grid[n].y = grid[0].y;
+            grid[n].w = grid[0].w;
+            grid[n].roll = grid[0].roll;
+            fix = self.corrections(model, &grid);
+        }
         let total = per * cycles.max(1) as usize;
         (0..=total)
             .map(|f| {
