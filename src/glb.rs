@@ -273,6 +273,13 @@ impl Writer {
             });
         }
         let weights = (!morph.is_empty()).then(|| vec![0.0; morph.len()]);
+        // Target names by the convention Blender and three.js read (mesh extras).
+        let names = if morph.is_empty() {
+            None
+        } else {
+            let names: Vec<String> = (0..morph.len()).map(|i| format!("frame {i}")).collect();
+            serde_json::value::to_raw_value(&serde_json::json!({ "targetNames": names })).ok()
+        };
         let targets = (!morph.is_empty()).then_some(morph);
         let pos: Vec<[f32; 3]> = mesh.positions.iter().map(|p| v32(*p)).collect();
         let nrm: Vec<[f32; 3]> = mesh.vertex_normals().iter().map(|n| v32(*n)).collect();
@@ -307,7 +314,7 @@ impl Writer {
             }],
             weights,
             extensions: None,
-            extras: Default::default(),
+            extras: names,
         })
     }
 }
