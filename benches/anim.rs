@@ -25,7 +25,8 @@ fn anim(c: &mut Criterion) {
     );
     let walk = Walk::new(&model).expect("walk");
     let frames = walk.frames(&model, 1, 30.0);
-    // Mid-stance of the left fore: every limb away from rest.
+    // 40 % of the stride: the left fore early in stance, the others in stance or swing,
+    // every limb away from rest.
     let pose = &frames[frames.len() * 2 / 5].pose;
     let world = pose.world(&model);
     let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();

@@ -59,13 +59,14 @@ fn main() -> anyhow::Result<()> {
         let c = model
             .segment(centre)
             .ok_or_else(|| anyhow::anyhow!("no segment {centre}"))?;
-        let r = region(&model, c, radius);
-        let rigid = rigid_skin(&model, &r, &nearest_segments(&model, &r), &world, &smooth);
+        let r = region(&model, c, radius).ok_or_else(|| anyhow::anyhow!("no region"))?;
+        let rigid = rigid_skin(&model, &r, &nearest_segments(&model, &r), &world, &smooth)
+            .ok_or_else(|| anyhow::anyhow!("rigid skin"))?;
         for (label, skin) in [
             ("rigid, nearest component", &rigid),
             ("features + interpolation", &smooth),
         ] {
-            let s = surface_change(&model, &r, skin);
+            let s = surface_change(&model, &r, skin).ok_or_else(|| anyhow::anyhow!("surface"))?;
             println!(
                 "| {name} | {label} | {} | {:.1} / {:.1} | {} | {} |",
                 s.edges, s.dihedral_median_deg, s.dihedral_p99_deg, s.creases, s.collapsed
@@ -77,7 +78,10 @@ fn main() -> anyhow::Result<()> {
     }
     if let Some((name, r, rigid, smooth)) = picture {
         // The region and a margin around it, cut out of each skin, side by side.
-        let wide = region(&model, model.segment("l_carpus").unwrap_or(0), 0.28);
+        let knee = model
+            .segment("l_carpus")
+            .ok_or_else(|| anyhow::anyhow!("no knee"))?;
+        let wide = region(&model, knee, 0.28).ok_or_else(|| anyhow::anyhow!("no region"))?;
         let view = |skin: &[DVec3], caption: String| {
             let tris: Vec<[u32; 3]> = wide
                 .triangles
@@ -104,10 +108,12 @@ fn main() -> anyhow::Result<()> {
             };
             canter::render::render(&scene, &opts)
         };
-        let (a, b) = (
+        let (Some(a), Some(b)) = (
             surface_change(&model, &r, &rigid),
             surface_change(&model, &r, &smooth),
-        );
+        ) else {
+            anyhow::bail!("the skins do not fit the model");
+        };
         let caption = |how: &str, s: canter::anim::buckling::SurfaceChange| {
             format!(
                 "{}: {how}\ndihedral change p99 {:.0} deg, {} creases",

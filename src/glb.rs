@@ -368,6 +368,9 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
 /// Encodes `model` with `clip` (if any) as GLB bytes; [`read`] reads the model back in
 /// its rest pose.
 pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, GlbError> {
+    if let Some(c) = clip {
+        check_clip(model, c)?;
+    }
     let mut w = Writer {
         root: json::Root::default(),
         bin: Vec::new(),
@@ -565,6 +568,87 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     glb.to_vec().map_err(GlbError::Gltf)
 }
 
+/// Checks that `clip` fits `model` (every count glTF needs to agree), so a bad clip is an
+/// error rather than an invalid file.
+fn check_clip(model: &Canonical, clip: &Clip) -> Result<(), GlbError> {
+    let bad = |what: String| Err(GlbError::Data(format!("animation `{}`: {what}", clip.name)));
+    let keys = clip.times.len();
+    if keys == 0 {
+        return bad("no keys".into());
+    }
+    if clip.times.iter().any(|t| !t.is_finite()) || clip.times.windows(2).any(|w| w[1] <= w[0]) {
+        return bad("key times must be finite and increasing".into());
+    }
+    for (what, n) in [
+        ("travel keys", clip.travel.len()),
+        ("segment keys", clip.segments.len()),
+        ("target keys", clip.target_of_key.len()),
+        ("marker keys", clip.markers.len()),
+    ] {
+        if n != keys {
+            return bad(format!("{n} {what} for {keys} key times"));
+        }
+    }
+    if let Some(k) = clip
+        .segments
+        .iter()
+        .position(|s| s.len() != model.segments.len())
+    {
+        return bad(format!(
+            "key {k} has {} segments, the model {}",
+            clip.segments[k].len(),
+            model.segments.len()
+        ));
+    }
+    if let Some(k) = clip
+        .markers
+        .iter()
+        .position(|m| m.len() != model.markers.len())
+    {
+        return bad(format!(
+            "key {k} has {} markers, the model {}",
+            clip.markers[k].len(),
+            model.markers.len()
+        ));
+    }
+    let targets = clip.skin.len();
+    if let Some(k) = clip.target_of_key.iter().position(|&t| t >= targets) {
+        return bad(format!(
+            "key {k} shows target {} of {targets}",
+            clip.target_of_key[k]
+        ));
+    }
+    let vertices = model.skin.mesh.positions.len();
+    if let Some(t) = clip.skin.iter().position(|s| s.len() != vertices) {
+        return bad(format!(
+            "skin target {t} has {} vertices, the skin {vertices}",
+            clip.skin[t].len()
+        ));
+    }
+    if !clip.muscles.is_empty() {
+        if clip.muscles.len() != targets {
+            return bad(format!(
+                "{} muscle targets for {targets} skin targets",
+                clip.muscles.len()
+            ));
+        }
+        let rest: Vec<usize> = model
+            .muscle_meshes_world()
+            .iter()
+            .map(|m| m.positions.len())
+            .collect();
+        for (t, frame) in clip.muscles.iter().enumerate() {
+            let counts: Vec<usize> = frame.iter().map(Vec::len).collect();
+            if counts != rest {
+                return bad(format!(
+                    "muscle target {t} does not match the muscle meshes"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Node indices an animation drives.
 struct AnimatedNodes {
     top: u32,
@@ -578,19 +662,9 @@ struct AnimatedNodes {
 fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), GlbError> {
     use json::accessor::{ComponentType, Type};
     use json::animation::{Channel, Interpolation, Property, Sampler, Target};
+    // The counts were checked against the model by `check_clip`.
     let keys = clip.times.len();
-    let bad = |what: &str| {
-        Err(GlbError::Data(format!(
-            "animation: {what} does not match its keys"
-        )))
-    };
-    if clip.travel.len() != keys || clip.segments.len() != keys || clip.target_of_key.len() != keys
-    {
-        return bad("travel, segments or targets");
-    }
-    if clip.markers.len() != keys {
-        return bad("markers");
-    }
+    let bad = |what: &str| Err(GlbError::Data(format!("animation: {what} do not match")));
     let lo = clip.times.first().copied().unwrap_or(0.0);
     let hi = clip.times.last().copied().unwrap_or(0.0);
     let time_bytes: Vec<u8> = clip.times.iter().flat_map(|t| t.to_le_bytes()).collect();
@@ -880,6 +954,39 @@ fn check(m: &Canonical) -> Result<(), GlbError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_clip_that_does_not_fit_the_model_is_an_error_not_a_broken_file() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
+        let model = read(&std::fs::read(path).expect("artifact")).expect("model");
+        let rest: Vec<glam::DAffine3> = model
+            .segments
+            .iter()
+            .map(|s| s.parent_from_segment)
+            .collect();
+        let markers: Vec<DVec3> = model.markers.iter().map(|m| m.position).collect();
+        let good = Clip {
+            name: "still".into(),
+            times: vec![0.0, 0.5],
+            travel: vec![DVec3::ZERO; 2],
+            segments: vec![rest.clone(); 2],
+            target_of_key: vec![0, 0],
+            skin: vec![model.skin.mesh.positions.clone()],
+            muscles: Vec::new(),
+            markers: vec![markers; 2],
+        };
+        assert!(write_with(&model, Some(&good)).is_ok());
+        let mut short = good.clone();
+        short.segments[1].pop();
+        let err = write_with(&model, Some(&short)).expect_err("a segment short");
+        assert!(err.to_string().contains("segments"), "{err}");
+        let mut beyond = good.clone();
+        beyond.target_of_key[1] = 3;
+        assert!(write_with(&model, Some(&beyond)).is_err());
+        let mut backwards = good;
+        backwards.times = vec![0.5, 0.5];
+        assert!(write_with(&model, Some(&backwards)).is_err());
+    }
 
     /// Regression: a model file of an older layout failed with "unknown field" instead of
     /// saying which format it is.

@@ -20,9 +20,10 @@ pub struct JointRegion {
     pub vertices: Vec<u32>,
 }
 
-/// Skin triangles of `model` within `radius` metres of `segment`'s joint, rest pose.
-pub fn region(model: &Canonical, segment: usize, radius: f64) -> JointRegion {
-    let centre = model.segments[segment].world_from_segment.translation;
+/// Skin triangles of `model` within `radius` metres of `segment`'s joint, rest pose
+/// (`None` for a segment the model does not have).
+pub fn region(model: &Canonical, segment: usize, radius: f64) -> Option<JointRegion> {
+    let centre = model.segments.get(segment)?.world_from_segment.translation;
     let p = &model.skin.mesh.positions;
     let near = |v: u32| p[v as usize].distance(centre) <= radius;
     let triangles: Vec<usize> = (0..model.skin.mesh.triangles.len())
@@ -34,11 +35,11 @@ pub fn region(model: &Canonical, segment: usize, radius: f64) -> JointRegion {
         .collect();
     vertices.sort_unstable();
     vertices.dedup();
-    JointRegion {
+    Some(JointRegion {
         centre,
         triangles,
         vertices,
-    }
+    })
 }
 
 /// Rigid attachment: for each vertex of `region`, the segment of its nearest bone or
@@ -72,20 +73,25 @@ pub fn nearest_segments(model: &Canonical, region: &JointRegion) -> Vec<usize> {
 }
 
 /// The region's vertices moved rigidly with `segments` (from [`nearest_segments`]) to the
-/// pose `world`; every other vertex of `skin` is kept.
+/// pose `world` (one transform per segment); every other vertex of `skin` is kept.
+/// `None` when the lengths do not fit `model`.
 pub fn rigid_skin(
     model: &Canonical,
     region: &JointRegion,
     segments: &[usize],
     world: &[DAffine3],
     skin: &[DVec3],
-) -> Vec<DVec3> {
+) -> Option<Vec<DVec3>> {
+    let rest = &model.skin.mesh.positions;
+    if world.len() != model.segments.len() || skin.len() != rest.len() {
+        return None;
+    }
     let mut out = skin.to_vec();
     for (&v, &s) in region.vertices.iter().zip(segments) {
-        let m = world[s] * model.segments[s].world_from_segment.inverse();
-        out[v as usize] = m.transform_point3(model.skin.mesh.positions[v as usize]);
+        let m = *world.get(s)? * model.segments.get(s)?.world_from_segment.inverse();
+        *out.get_mut(v as usize)? = m.transform_point3(*rest.get(v as usize)?);
     }
-    out
+    Some(out)
 }
 
 /// How a region's surface came through a pose.
@@ -103,10 +109,18 @@ pub struct SurfaceChange {
     pub collapsed: usize,
 }
 
-/// [`SurfaceChange`] of `region` from the rest skin of `model` to `posed`.
-pub fn surface_change(model: &Canonical, region: &JointRegion, posed: &[DVec3]) -> SurfaceChange {
+/// [`SurfaceChange`] of `region` (of `model`) from the rest skin of `model` to `posed`
+/// (`None` when `posed` is not a skin of `model`).
+pub fn surface_change(
+    model: &Canonical,
+    region: &JointRegion,
+    posed: &[DVec3],
+) -> Option<SurfaceChange> {
     let tris = &model.skin.mesh.triangles;
     let rest = &model.skin.mesh.positions;
+    if posed.len() != rest.len() || region.triangles.iter().any(|&t| t >= tris.len()) {
+        return None;
+    }
     let normal = |p: &[DVec3], t: usize| {
         let [a, b, c] = tris[t].map(|i| p[i as usize]);
         (b - a).cross(c - a)
@@ -150,13 +164,13 @@ pub fn surface_change(model: &Canonical, region: &JointRegion, posed: &[DVec3]) 
             n1.length() < 0.25 * n0.length()
         })
         .count();
-    SurfaceChange {
+    Some(SurfaceChange {
         edges: changes.len(),
         dihedral_median_deg: pct(0.5),
         dihedral_p99_deg: pct(0.99),
         creases,
         collapsed,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -183,12 +197,12 @@ mod tests {
         let world = pose.world(&m);
         let shapes: Vec<MuscleShape> = m.muscles.iter().map(|x| x.shape(&world)).collect();
         let smooth = weights.deform(&m, &world, &shapes);
-        let r = region(&m, knee, 0.15);
+        let r = region(&m, knee, 0.15).unwrap();
         assert!(r.triangles.len() > 500, "{} triangles", r.triangles.len());
-        let rigid = rigid_skin(&m, &r, &nearest_segments(&m, &r), &world, &smooth);
+        let rigid = rigid_skin(&m, &r, &nearest_segments(&m, &r), &world, &smooth).unwrap();
         let (a, b) = (
-            surface_change(&m, &r, &smooth),
-            surface_change(&m, &r, &rigid),
+            surface_change(&m, &r, &smooth).unwrap(),
+            surface_change(&m, &r, &rigid).unwrap(),
         );
         assert!(
             a.dihedral_p99_deg < b.dihedral_p99_deg,

@@ -282,15 +282,17 @@ const TABLE: [[f64; 14]; 12] = [
 /// The walk's joint curves: one periodic spline per row of the table.
 #[derive(Clone, Debug)]
 pub struct WalkCurves {
-    splines: Vec<PeriodicSpline>,
+    splines: Vec<Option<PeriodicSpline>>,
 }
 
 impl WalkCurves {
     /// The splines of the §5.2 table.
     pub fn new() -> WalkCurves {
+        // Every row has 14 increasing knots in [0, 1), so each spline exists; a row that
+        // did not would read as NaN rather than shift the rows after it.
         let splines = TABLE
             .iter()
-            .filter_map(|row| {
+            .map(|row| {
                 let knots: Vec<(f64, f64)> =
                     PHASES.iter().copied().zip(row.iter().copied()).collect();
                 PeriodicSpline::new(&knots)
@@ -301,7 +303,10 @@ impl WalkCurves {
 
     /// The angle of joint `j` (an index into [`JOINTS`]) at limb phase `phase`, degrees.
     pub fn angle(&self, j: usize, phase: f64) -> f64 {
-        self.splines.get(j).map_or(f64::NAN, |s| s.at(phase))
+        self.splines
+            .get(j)
+            .and_then(Option::as_ref)
+            .map_or(f64::NAN, |s| s.at(phase))
     }
 }
 

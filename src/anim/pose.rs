@@ -32,8 +32,9 @@ impl Pose {
         }
     }
 
-    /// Turns segment `segment` by `angle` radians about the world axis `axis` as it lies
-    /// in the rest pose (through the segment's joint), on top of what it already has.
+    /// Turns segment `segment` by `angle` radians about `axis`, a world direction taken in
+    /// the segment's rest frame (through its joint), composed after the turns it already
+    /// has: so the order of several turns on one segment matters.
     pub fn turn(&mut self, model: &Canonical, segment: usize, axis: DVec3, angle: f64) {
         if let (Some(r), Some(s)) = (self.rotations.get_mut(segment), model.segments.get(segment)) {
             let local = s.world_from_segment.matrix3.transpose() * axis;

@@ -25,7 +25,7 @@ struct Carry {
     y: f64,
     z: f64,
     /// Turn about −X: raises what is ahead of the pivot.
-    w: f64,
+    pitch: f64,
     /// Turn about +Z: raises the left side.
     roll: f64,
 }
@@ -35,16 +35,16 @@ impl Carry {
         x: 0.0,
         y: 0.0,
         z: 0.0,
-        w: 0.0,
+        pitch: 0.0,
         roll: 0.0,
     };
 
-    fn new(x: f64, y: f64, z: f64, w: f64) -> Carry {
+    fn new(x: f64, y: f64, z: f64, pitch: f64) -> Carry {
         Carry {
             x,
             y,
             z,
-            w,
+            pitch,
             roll: 0.0,
         }
     }
@@ -55,7 +55,7 @@ impl Carry {
             x: l(self.x, o.x),
             y: l(self.y, o.y),
             z: l(self.z, o.z),
-            w: l(self.w, o.w),
+            pitch: l(self.pitch, o.pitch),
             roll: l(self.roll, o.roll),
         }
     }
@@ -229,8 +229,8 @@ impl Walk {
                 }
             }
             if limb.fore() {
-                // Scapular rotation about its dorsal end, ±10° (§5.2 notes [R]): forward
-                // at the end of swing, back at the end of stance.
+                // Scapular rotation about its dorsal end, ±10° (§5.2 notes [R]): most
+                // forward late in swing (92 % of the limb's stride), most back at 42 %.
                 let swing = rad(10.0) * (std::f64::consts::TAU * (phase - 0.92)).cos();
                 Self::turn(model, &mut pose, self.scapulae[side], DVec3::X, -swing);
             }
@@ -357,7 +357,7 @@ impl Walk {
                 }
             }
             o.y = pick.0;
-            o.w = pick.1;
+            o.pitch = pick.1;
         }
         out
     }
@@ -378,7 +378,7 @@ impl Walk {
         // the left side by ρ·x (a turn about +Z).
         DAffine3::from_translation(at + self.pivot)
             * DAffine3::from_rotation_z(p.roll)
-            * DAffine3::from_rotation_x(-p.w)
+            * DAffine3::from_rotation_x(-p.pitch)
             * DAffine3::from_translation(-self.pivot)
     }
 
@@ -563,7 +563,12 @@ impl Walk {
                     for (k, limb) in Limb::ALL.iter().enumerate() {
                         if Self::planted(*limb, t) {
                             let h = hooves[k];
-                            let r = DVec3::new(1.0, h.z - self.pivot.z, h.x - self.pivot.x);
+                            // Lever arms from the pivot where the body has carried it.
+                            let r = DVec3::new(
+                                1.0,
+                                h.z - (self.pivot.z + grid[i].z),
+                                h.x - (self.pivot.x + grid[i].x),
+                            );
                             a += glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z);
                             b -= r * h.y;
                         }
@@ -578,11 +583,11 @@ impl Walk {
             for i in 0..n {
                 let near: DVec3 = (0..7).map(|d| shift[(i + n + d - 3) % n]).sum::<DVec3>() / 7.0;
                 grid[i].y += near.x;
-                grid[i].w = (grid[i].w + near.y).clamp(-rad(8.0), rad(8.0));
+                grid[i].pitch = (grid[i].pitch + near.y).clamp(-rad(8.0), rad(8.0));
                 grid[i].roll = (grid[i].roll + near.z).clamp(-rad(8.0), rad(8.0));
             }
             grid[n].y = grid[0].y;
-            grid[n].w = grid[0].w;
+            grid[n].pitch = grid[0].pitch;
             grid[n].roll = grid[0].roll;
             fix = self.corrections(model, &grid);
         }

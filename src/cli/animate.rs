@@ -47,8 +47,11 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     if args.gait != "walk" {
         anyhow::bail!("--gait {}: the only gait is `walk`", args.gait);
     }
-    if !(args.fps.is_finite() && (1.0..=240.0).contains(&args.fps)) {
-        anyhow::bail!("--fps {}: give a rate between 1 and 240", args.fps);
+    if !(args.fps.is_finite() && (10.0..=240.0).contains(&args.fps)) {
+        anyhow::bail!(
+            "--fps {}: give a rate between 10 and 240 frames per second",
+            args.fps
+        );
     }
     if !(1..=100).contains(&args.cycles) {
         anyhow::bail!("--cycles {}: give 1 to 100 strides", args.cycles);
@@ -67,7 +70,8 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let mut animation =
         crate::export::gltf::walk(&model, options, args.cycles, args.fps).with_context(cannot)?;
     animation.summary.rest = rest;
-    let bytes = crate::export::gltf::glb(&model, Some(&animation))?;
+    let bytes = crate::export::gltf::glb(&model, Some(&animation))
+        .with_context(|| format!("cannot encode {}", args.out.display()))?;
     paths::write_atomic(&args.out, &bytes)?;
     if let Some(png) = &args.render {
         render_strip(&model, &animation, png)?;

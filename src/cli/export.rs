@@ -41,7 +41,11 @@ pub fn run(args: &ExportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         model.tissues.len()
     );
     let (bytes, summary) = match format {
-        "gltf" => (crate::export::gltf::glb(&model, None)?, components),
+        "gltf" => (
+            crate::export::gltf::glb(&model, None)
+                .with_context(|| format!("cannot encode {}", args.out.display()))?,
+            components,
+        ),
         "obj" => (
             crate::export::obj::write_obj(&model).into_bytes(),
             components,

@@ -63,7 +63,8 @@ pub struct AnimationSummary {
     pub weights_s: f64,
     /// Memory of the weight rows, megabytes.
     pub weights_mb: f64,
-    /// Largest slide of a stance hoof from where it landed, mm.
+    /// Largest slide of a stance hoof from where it landed, mm (`foot_slip.max_mm`, the
+    /// headline figure).
     pub foot_slip_mm: f64,
     /// The slip in full.
     pub foot_slip: FootSlip,
@@ -139,12 +140,11 @@ pub fn walk(
             b.pose.body.translation - a.pose.body.translation
         });
     let travel = |k: usize| stride * (k as f64 / per as f64);
-    let root = model.segments.iter().position(|s| s.parent.is_none());
     let mut clip = Clip {
         name: "walk".into(),
         ..Clip::default()
     };
-    let mut times = Vec::with_capacity(per);
+    let mut deform_ms = Vec::with_capacity(per);
     for (k, f) in frames.iter().enumerate() {
         let world = f.pose.world(model);
         let lift = DAffine3::from_translation(-travel(k));
@@ -158,7 +158,7 @@ pub fn walk(
                 .enumerate()
                 .map(|(i, s)| {
                     let turn = DAffine3::from_quat(f.pose.rotations[i]);
-                    if Some(i) == root {
+                    if s.parent.is_none() {
                         lift * f.pose.body * s.parent_from_segment * turn
                     } else {
                         s.parent_from_segment * turn
@@ -170,7 +170,7 @@ pub fn walk(
             let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
             let start = Instant::now();
             let skin = weights.deform(model, &world, &shapes);
-            times.push(start.elapsed().as_secs_f64() * 1e3);
+            deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
             clip.muscles.push(
@@ -198,7 +198,7 @@ pub fn walk(
         fps,
         stride_s: per as f64 / fps,
         stride_m: stride.length(),
-        ms_per_frame: median(times),
+        ms_per_frame: median(deform_ms),
         weights_s,
         weights_mb: weights.weight_bytes() as f64 / 1e6,
         foot_slip_mm: slip.max_mm,

@@ -44,11 +44,13 @@ def parse_args(argv):
             try:
                 fps = float(next(it))
             except (StopIteration, ValueError):
-                sys.exit("usage: import_glb.py FILE.glb [--fps N]: --fps needs a number")
+                print("usage: import_glb.py FILE.glb [--fps N]: --fps needs a number", file=sys.stderr)
+                sys.exit(2)
         elif path is None:
             path = a
         else:
-            sys.exit("usage: import_glb.py FILE.glb [--fps N]: one file only")
+            print("usage: import_glb.py FILE.glb [--fps N]: one file only", file=sys.stderr)
+            sys.exit(2)
     if path is None:
         print("usage: import_glb.py FILE.glb [--fps N]", file=sys.stderr)
         sys.exit(2)
