@@ -80,6 +80,10 @@ fn a_morphed_pony_walks_into_a_valid_glb() {
         s["foot_slip_mm"].as_f64().is_some_and(|v| v.is_finite()),
         "{s}"
     );
+    // The withers rise twice a stride (reference §5.2: by about 2–4 cm).
+    assert_eq!(s["withers_rises"].as_u64(), Some(2), "{s}");
+    let withers = s["withers_range_mm"].as_f64().expect("withers_range_mm");
+    assert!((10.0..=100.0).contains(&withers), "{s}");
     assert!(d.join("walk.png").exists());
 
     let walk = d.join("walk.glb");

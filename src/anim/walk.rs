@@ -6,7 +6,8 @@
 //! Carrying the body: with the joint angles fixed by the curves, the body's forward speed
 //! is the stance hooves' mean backward speed; its height and pitch are chosen so that
 //! every planted hoof can reach the ground, then refined (height, pitch and roll) by what
-//! the planted hooves still miss. Each stance limb then holds its hoof where it
+//! the planted hooves still miss, keeping the trunk's motion to the first three harmonics
+//! of the stride (the withers rise twice a stride). Each stance limb then holds its hoof where it
 //! landed by turning two joints: a length joint (the fetlock) sets the distance
 //! from the upper joint (shoulder or hip) to the hoof, and the upper joint swings the limb
 //! onto it. What a limb cannot reach within ±30° of its curve is left as slip and
@@ -541,6 +542,7 @@ impl Walk {
     /// `fps`; the stride is rounded to a whole number of frames.
     pub fn frames(&self, model: &Canonical, cycles: u32, fps: f64) -> Vec<WalkFrame> {
         const ROUNDS: usize = 4;
+        const HARMONICS: usize = 3;
         let per = self.frames_per_stride(fps);
         // Twice: the upper-joint corrections change the hooves' heights, so the body's
         // height is fitted again with them before the final corrections.
@@ -549,8 +551,9 @@ impl Walk {
         let mut fix = self.corrections(model, &grid);
         // Then where planted hooves still miss the ground, move the body by the least-
         // squares height, pitch and roll that would put them on it (pitch and roll kept
-        // small when two hooves leave them free), smoothed so the body does not jitter,
-        // and correct the limbs again; a few rounds.
+        // small when two hooves leave them free), keeping only the first harmonics over
+        // the stride so the trunk moves smoothly, and correct the limbs again; a few
+        // rounds.
         for _ in 0..ROUNDS {
             let n = Self::FINE;
             let shift: Vec<DVec3> = (0..n)
@@ -580,15 +583,40 @@ impl Walk {
                     }
                 })
                 .collect();
+            let mut parts: [Vec<f64>; 3] = [
+                shift.iter().map(|v| v.x).collect(),
+                shift.iter().map(|v| v.y).collect(),
+                shift.iter().map(|v| v.z).collect(),
+            ];
+            for p in &mut parts {
+                low_pass(p, HARMONICS);
+            }
             for i in 0..n {
-                let near: DVec3 = (0..7).map(|d| shift[(i + n + d - 3) % n]).sum::<DVec3>() / 7.0;
-                grid[i].y += near.x;
-                grid[i].pitch = (grid[i].pitch + near.y).clamp(-rad(8.0), rad(8.0));
-                grid[i].roll = (grid[i].roll + near.z).clamp(-rad(8.0), rad(8.0));
+                grid[i].y += parts[0][i];
+                grid[i].pitch = (grid[i].pitch + parts[1][i]).clamp(-rad(8.0), rad(8.0));
+                grid[i].roll = (grid[i].roll + parts[2][i]).clamp(-rad(8.0), rad(8.0));
             }
             grid[n].y = grid[0].y;
             grid[n].pitch = grid[0].pitch;
             grid[n].roll = grid[0].roll;
+            fix = self.corrections(model, &grid);
+        }
+        // The trunk moves smoothly: keep the first three harmonics of its height, pitch
+        // and roll over the stride (the walk's two rises per stride and a little more),
+        // then fit the limbs to that.
+        {
+            let n = Self::FINE;
+            let mut y: Vec<f64> = grid[..n].iter().map(|c| c.y).collect();
+            let mut pitch: Vec<f64> = grid[..n].iter().map(|c| c.pitch).collect();
+            let mut roll: Vec<f64> = grid[..n].iter().map(|c| c.roll).collect();
+            for v in [&mut y, &mut pitch, &mut roll] {
+                low_pass(v, HARMONICS);
+            }
+            for i in 0..=n {
+                grid[i].y = y[i % n];
+                grid[i].pitch = pitch[i % n];
+                grid[i].roll = roll[i % n];
+            }
             fix = self.corrections(model, &grid);
         }
         let total = per * cycles.max(1) as usize;
@@ -621,6 +649,32 @@ impl Walk {
     pub fn frames_per_stride(&self, fps: f64) -> usize {
         (self.stride_s * fps).round().max(4.0) as usize
     }
+}
+
+/// Keeps the mean and the first `k` harmonics of the periodic samples `v` (a truncated
+/// Fourier series, computed directly: a few hundred samples).
+fn low_pass(v: &mut [f64], k: usize) {
+    let n = v.len();
+    if n == 0 {
+        return;
+    }
+    let tau = std::f64::consts::TAU;
+    let mean = v.iter().sum::<f64>() / n as f64;
+    let mut out = vec![mean; n];
+    for h in 1..=k.min(n / 2) {
+        let (mut a, mut b) = (0.0, 0.0);
+        for (i, x) in v.iter().enumerate() {
+            let phase = tau * (h * i) as f64 / n as f64;
+            a += x * phase.cos();
+            b += x * phase.sin();
+        }
+        let (a, b) = (2.0 * a / n as f64, 2.0 * b / n as f64);
+        for (i, o) in out.iter_mut().enumerate() {
+            let phase = tau * (h * i) as f64 / n as f64;
+            *o += a * phase.cos() + b * phase.sin();
+        }
+    }
+    v.copy_from_slice(&out);
 }
 
 /// Foot slip of `frames`: each stance hoof measured from where it landed.

@@ -129,6 +129,11 @@ fn print_summary(
         "  hooves in stance: slip up to {:.0} mm (mean {:.0} mm), height within {:.0} mm of the ground",
         s.foot_slip.max_mm, s.foot_slip.mean_mm, s.foot_slip.max_lift_mm
     )?;
+    writeln!(
+        out,
+        "  withers rise {} times a stride through {:.0} mm; the poll nods through {:.0} mm",
+        s.withers_rises, s.withers_range_mm, s.poll_range_mm
+    )?;
     Ok(())
 }
 

@@ -68,6 +68,13 @@ pub struct AnimationSummary {
     pub foot_slip_mm: f64,
     /// The slip in full.
     pub foot_slip: FootSlip,
+    /// Rise and fall of the withers marker over a stride (highest minus lowest), mm, and
+    /// how many times it rises (reference §5.2: twice, by about 2–4 cm).
+    pub withers_range_mm: f64,
+    /// Rises of the withers per stride.
+    pub withers_rises: usize,
+    /// Rise and fall of the poll marker over a stride, mm (the nods: 5–10 cm).
+    pub poll_range_mm: f64,
     /// Rest-state normalisation before the walk (none when skipped).
     pub rest: Option<RestChange>,
 }
@@ -190,6 +197,26 @@ pub fn walk(
         );
     }
     let slip = foot_slip(&frames);
+    // Heights of a marker over the first stride (morph-target frames).
+    let heights = |id: &str| -> Vec<f64> {
+        let Some(m) = model.markers.iter().find(|m| m.id == id) else {
+            return Vec::new();
+        };
+        clip.skin
+            .iter()
+            .filter_map(|t| t.get(m.vertex as usize).map(|p| p.y))
+            .collect()
+    };
+    let range = |v: &[f64]| {
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        if v.is_empty() { 0.0 } else { (hi - lo) * 1e3 }
+    };
+    let withers = heights("withers");
+    let n = withers.len();
+    let rises = (0..n)
+        .filter(|&i| withers[i] > withers[(i + n - 1) % n] && withers[i] >= withers[(i + 1) % n])
+        .count();
     let summary = AnimationSummary {
         gait: "walk".into(),
         frames: frames.len(),
@@ -203,6 +230,9 @@ pub fn walk(
         weights_mb: weights.weight_bytes() as f64 / 1e6,
         foot_slip_mm: slip.max_mm,
         foot_slip: slip,
+        withers_range_mm: range(&withers),
+        withers_rises: rises,
+        poll_range_mm: range(&heights("poll")),
         rest: None,
     };
     Ok(Animation {
