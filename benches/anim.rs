@@ -6,7 +6,6 @@
 
 use canter::anim::SkinWeights;
 use canter::anim::walk::Walk;
-use canter::model::MuscleShape;
 use canter::morph::skin::{SkinOptions, SkinRbf, Targets};
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
@@ -29,7 +28,7 @@ fn anim(c: &mut Criterion) {
     // every limb away from rest.
     let pose = &frames[frames.len() * 2 / 5].pose;
     let world = pose.world(&model);
-    let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
+    let shapes = model.muscle_shapes(&world);
     let mut out = vec![DVec3::ZERO; model.skin.mesh.positions.len()];
 
     let mut g = c.benchmark_group("anim");
@@ -40,7 +39,7 @@ fn anim(c: &mut Criterion) {
     g.bench_function("frame_with_muscles", |b| {
         b.iter(|| {
             let w = pose.world(&model);
-            let s: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&w)).collect();
+            let s = model.muscle_shapes(&w);
             weights.deform_into(&model, &w, &s, &mut out)
         })
     });
@@ -49,8 +48,7 @@ fn anim(c: &mut Criterion) {
     let rbf = SkinRbf::new(&model, options).expect("rbf");
     let rest = &model.skin.mesh.positions;
     let rest_world = model.rest_transforms();
-    let rest_shapes: Vec<MuscleShape> =
-        model.muscles.iter().map(|m| m.shape(&rest_world)).collect();
+    let rest_shapes = model.muscle_shapes(&rest_world);
     let features: Vec<DVec3> = model
         .features
         .iter()

@@ -6,7 +6,6 @@
 
 use canter::anim::buckling::{nearest_segments, region, rigid_skin, surface_change};
 use canter::anim::{Pose, SkinWeights};
-use canter::model::MuscleShape;
 use canter::morph::skin::SkinOptions;
 use canter::render::{MeshColors, RenderOptions, Scene, SceneMesh, Shading, View};
 use glam::DVec3;
@@ -54,7 +53,7 @@ fn main() -> anyhow::Result<()> {
             pose.turn(&model, s, DVec3::X, deg.to_radians());
         }
         let world = pose.world(&model);
-        let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
+        let shapes = model.muscle_shapes(&world);
         let smooth = weights.deform(&model, &world, &shapes);
         let c = model
             .segment(centre)

@@ -951,14 +951,23 @@ fn check(m: &Canonical) -> Result<(), GlbError> {
     Ok(())
 }
 
+/// The bundled canonical, read once for all unit tests.
+#[cfg(test)]
+pub(crate) fn test_canonical() -> &'static Canonical {
+    static MODEL: std::sync::OnceLock<Canonical> = std::sync::OnceLock::new();
+    MODEL.get_or_init(|| {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
+        read(&std::fs::read(path).expect("artifact")).expect("model")
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn a_clip_that_does_not_fit_the_model_is_an_error_not_a_broken_file() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        let model = read(&std::fs::read(path).expect("artifact")).expect("model");
+        let model = test_canonical();
         let rest: Vec<glam::DAffine3> = model
             .segments
             .iter()
@@ -975,17 +984,17 @@ mod tests {
             muscles: Vec::new(),
             markers: vec![markers; 2],
         };
-        assert!(write_with(&model, Some(&good)).is_ok());
+        assert!(write_with(model, Some(&good)).is_ok());
         let mut short = good.clone();
         short.segments[1].pop();
-        let err = write_with(&model, Some(&short)).expect_err("a segment short");
+        let err = write_with(model, Some(&short)).expect_err("a segment short");
         assert!(err.to_string().contains("segments"), "{err}");
         let mut beyond = good.clone();
         beyond.target_of_key[1] = 3;
-        assert!(write_with(&model, Some(&beyond)).is_err());
+        assert!(write_with(model, Some(&beyond)).is_err());
         let mut backwards = good;
         backwards.times = vec![0.5, 0.5];
-        assert!(write_with(&model, Some(&backwards)).is_err());
+        assert!(write_with(model, Some(&backwards)).is_err());
     }
 
     /// Regression: a model file of an older layout failed with "unknown field" instead of

@@ -9,7 +9,7 @@
 
 use crate::canonical::segment_frame;
 use crate::geometry::TriMesh;
-use crate::model::{Anchor, Canonical, MuscleShape};
+use crate::model::{Anchor, Canonical};
 use crate::morph::fit::Similarity;
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
@@ -316,7 +316,7 @@ pub fn warp_model(c: &Canonical, prop: &Proportions) -> Canonical {
     for p in &mut out.skin.mesh.positions {
         *p = prop.warp(*p);
     }
-    let shapes: Vec<MuscleShape> = out.muscles.iter().map(|m| m.shape(&frames)).collect();
+    let shapes = out.muscle_shapes(&frames);
     let reattach = |a: &Anchor, p: DVec3| match *a {
         Anchor::Bone { segment, .. } => Anchor::on_bone(segment, &frames[segment], p),
         Anchor::Muscle { muscle, .. } => Anchor::on_muscle(muscle, &shapes[muscle], p),

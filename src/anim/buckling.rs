@@ -176,33 +176,30 @@ pub fn surface_change(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::anim::{Pose, SkinWeights};
-    use crate::model::MuscleShape;
-    use crate::morph::skin::SkinOptions;
+    use crate::anim::Pose;
 
     #[test]
     fn interpolation_folds_a_flexed_knee_less_than_rigid_attachment() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        let m = crate::glb::read(&std::fs::read(path).unwrap()).unwrap();
-        let weights = SkinWeights::new(&m, SkinOptions::paper(&m)).unwrap();
+        let m = crate::glb::test_canonical();
+        let weights = crate::anim::weights::test_weights();
         let knee = m.segment("l_carpus").unwrap();
-        let mut pose = Pose::rest(&m);
-        pose.turn(&m, knee, DVec3::X, 60f64.to_radians());
+        let mut pose = Pose::rest(m);
+        pose.turn(m, knee, DVec3::X, 60f64.to_radians());
         pose.turn(
-            &m,
+            m,
             m.segment("l_fore_cannon").unwrap(),
             DVec3::X,
             30f64.to_radians(),
         );
-        let world = pose.world(&m);
-        let shapes: Vec<MuscleShape> = m.muscles.iter().map(|x| x.shape(&world)).collect();
-        let smooth = weights.deform(&m, &world, &shapes);
-        let r = region(&m, knee, 0.15).unwrap();
+        let world = pose.world(m);
+        let shapes = m.muscle_shapes(&world);
+        let smooth = weights.deform(m, &world, &shapes);
+        let r = region(m, knee, 0.15).unwrap();
         assert!(r.triangles.len() > 500, "{} triangles", r.triangles.len());
-        let rigid = rigid_skin(&m, &r, &nearest_segments(&m, &r), &world, &smooth).unwrap();
+        let rigid = rigid_skin(m, &r, &nearest_segments(m, &r), &world, &smooth).unwrap();
         let (a, b) = (
-            surface_change(&m, &r, &smooth).unwrap(),
-            surface_change(&m, &r, &rigid).unwrap(),
+            surface_change(m, &r, &smooth).unwrap(),
+            surface_change(m, &r, &rigid).unwrap(),
         );
         assert!(
             a.dihedral_p99_deg < b.dihedral_p99_deg,

@@ -84,15 +84,14 @@ pub fn baked(model: &Canonical, world: &[DAffine3], skin: Vec<DVec3>) -> Canonic
 mod tests {
     use super::*;
 
-    fn model() -> Canonical {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        crate::glb::read(&std::fs::read(path).unwrap()).unwrap()
+    fn model() -> &'static Canonical {
+        crate::glb::test_canonical()
     }
 
     #[test]
     fn the_rest_pose_gives_the_rest_frames() {
         let m = model();
-        let w = Pose::rest(&m).world(&m);
+        let w = Pose::rest(m).world(m);
         for (a, s) in w.iter().zip(&m.segments) {
             assert!(a.translation.distance(s.world_from_segment.translation) < 1e-9);
             assert!(
@@ -105,9 +104,9 @@ mod tests {
     fn flexing_a_joint_moves_only_its_subtree_and_keeps_lengths() {
         let m = model();
         let knee = m.segment("l_carpus").unwrap();
-        let mut p = Pose::rest(&m);
-        p.flex(&m, knee, 1.0);
-        let w = p.world(&m);
+        let mut p = Pose::rest(m);
+        p.flex(m, knee, 1.0);
+        let w = p.world(m);
         let rest = m.rest_transforms();
         let toe = m.segment("l_fore_p3").unwrap();
         let other = m.segment("r_fore_p3").unwrap();

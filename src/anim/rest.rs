@@ -8,7 +8,7 @@
 use super::gait::{JOINTS, Limb};
 use super::pose::{Pose, baked};
 use super::weights::SkinWeights;
-use crate::model::{Canonical, MuscleShape};
+use crate::model::Canonical;
 use glam::{DAffine3, DVec3};
 
 /// One joint brought to the canonical's standing angle.
@@ -112,7 +112,7 @@ pub fn normalise(
         pose.body = DAffine3::from_translation(DVec3::new(0.0, -lowered, 0.0));
     }
     let world = pose.world(model);
-    let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
+    let shapes = model.muscle_shapes(&world);
     let skin = weights.deform(model, &world, &shapes);
     let max_degrees = joints.iter().map(|j| j.degrees.abs()).fold(0.0, f64::max);
     (
@@ -132,22 +132,21 @@ mod tests {
 
     #[test]
     fn a_horse_standing_otherwise_is_brought_back_to_the_canonical_stance() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        let canonical = crate::glb::read(&std::fs::read(path).unwrap()).unwrap();
-        let options = SkinOptions::paper(&canonical);
-        let weights = SkinWeights::new(&canonical, options).unwrap();
+        let canonical = crate::glb::test_canonical();
+        let options = SkinOptions::paper(canonical);
+        let weights = crate::anim::weights::test_weights();
         // The canonical standing camped under in front and with a flexed hind fetlock.
-        let mut pose = Pose::rest(&canonical);
-        pose.flex(&canonical, canonical.segment("l_humerus").unwrap(), 0.15);
-        pose.flex(&canonical, canonical.segment("r_hind_p1").unwrap(), -0.2);
+        let mut pose = Pose::rest(canonical);
+        pose.flex(canonical, canonical.segment("l_humerus").unwrap(), 0.15);
+        pose.flex(canonical, canonical.segment("r_hind_p1").unwrap(), -0.2);
         pose.body = DAffine3::from_translation(DVec3::new(0.0, 0.05, 0.0));
-        let world = pose.world(&canonical);
-        let shapes: Vec<MuscleShape> = canonical.muscles.iter().map(|m| m.shape(&world)).collect();
-        let skin = weights.deform(&canonical, &world, &shapes);
-        let captured = baked(&canonical, &world, skin);
+        let world = pose.world(canonical);
+        let shapes = canonical.muscle_shapes(&world);
+        let skin = weights.deform(canonical, &world, &shapes);
+        let captured = baked(canonical, &world, skin);
 
         let captured_weights = SkinWeights::new(&captured, options).unwrap();
-        let (rested, change) = normalise(&captured, &canonical, &captured_weights);
+        let (rested, change) = normalise(&captured, canonical, &captured_weights);
         assert!(change.max_degrees > 5.0, "{change:?}");
         for (a, b) in rested.segments.iter().zip(&canonical.segments) {
             let d = a
@@ -167,7 +166,7 @@ mod tests {
             / canonical.skin.mesh.positions.len() as f64)
             .sqrt();
         assert!(rms < 2e-3, "skin r.m.s. {rms} m from the canonical's");
-        let ground = lowest_hoof(&canonical, &canonical.rest_transforms());
+        let ground = lowest_hoof(canonical, &canonical.rest_transforms());
         assert!((lowest_hoof(&rested, &rested.rest_transforms()) - ground).abs() < 1e-9);
     }
 }

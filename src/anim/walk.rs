@@ -711,17 +711,16 @@ pub fn foot_slip(frames: &[WalkFrame]) -> FootSlip {
 mod tests {
     use super::*;
 
-    fn model() -> Canonical {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        crate::glb::read(&std::fs::read(path).unwrap()).unwrap()
+    fn model() -> &'static Canonical {
+        crate::glb::test_canonical()
     }
 
     #[test]
     fn the_canonical_walks_with_its_hooves_held_and_the_loop_closed() {
         let m = model();
-        let walk = Walk::new(&m).unwrap();
+        let walk = Walk::new(m).unwrap();
         assert!((1.1..=1.2).contains(&walk.stride_s), "{}", walk.stride_s);
-        let frames = walk.frames(&m, 2, 30.0);
+        let frames = walk.frames(m, 2, 30.0);
         let per = walk.frames_per_stride(30.0);
         assert_eq!(frames.len(), 2 * per + 1);
         let slip = foot_slip(&frames);

@@ -227,6 +227,16 @@ impl SkinWeights {
     }
 }
 
+/// The bundled canonical's weight rows (paper options), built once for all unit tests.
+#[cfg(test)]
+pub(crate) fn test_weights() -> &'static SkinWeights {
+    static WEIGHTS: std::sync::OnceLock<SkinWeights> = std::sync::OnceLock::new();
+    WEIGHTS.get_or_init(|| {
+        let m = crate::glb::test_canonical();
+        SkinWeights::new(m, SkinOptions::paper(m)).expect("weights")
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,25 +245,24 @@ mod tests {
 
     #[test]
     fn weights_give_the_zone_interpolants_posed_skin() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        let m = crate::glb::read(&std::fs::read(path).unwrap()).unwrap();
-        let options = SkinOptions::paper(&m);
-        let weights = SkinWeights::new(&m, options).unwrap();
-        let mut pose = Pose::rest(&m);
+        let m = crate::glb::test_canonical();
+        let options = SkinOptions::paper(m);
+        let weights = test_weights();
+        let mut pose = Pose::rest(m);
         for (name, angle) in [
             ("l_carpus", 1.2),
             ("r_tibia", -0.4),
             ("c3", 0.3),
             ("l_femur", 0.5),
         ] {
-            pose.flex(&m, m.segment(name).unwrap(), angle);
+            pose.flex(m, m.segment(name).unwrap(), angle);
         }
         pose.body = DAffine3::from_translation(DVec3::new(0.1, 0.02, 0.7));
-        let world = pose.world(&m);
-        let shapes: Vec<MuscleShape> = m.muscles.iter().map(|x| x.shape(&world)).collect();
-        let fast = weights.deform(&m, &world, &shapes);
+        let world = pose.world(m);
+        let shapes = m.muscle_shapes(&world);
+        let fast = weights.deform(m, &world, &shapes);
         // The same interpolation by solving each zone for the posed feature points.
-        let rbf = SkinRbf::new(&m, options).unwrap();
+        let rbf = SkinRbf::new(m, options).unwrap();
         let rest = &m.skin.mesh.positions;
         let features: Vec<DVec3> = m
             .features
@@ -278,9 +287,8 @@ mod tests {
         assert!(worst < 2e-5, "largest difference {worst} m");
         // The rest pose gives the rest skin.
         let rest_world = m.rest_transforms();
-        let rest_shapes: Vec<MuscleShape> =
-            m.muscles.iter().map(|x| x.shape(&rest_world)).collect();
-        let same = weights.deform(&m, &rest_world, &rest_shapes);
+        let rest_shapes = m.muscle_shapes(&rest_world);
+        let same = weights.deform(m, &rest_world, &rest_shapes);
         let worst = same
             .iter()
             .zip(rest)

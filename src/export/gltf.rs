@@ -17,7 +17,7 @@ use crate::anim::SkinWeights;
 use crate::anim::rest::RestChange;
 use crate::anim::walk::{FootSlip, Walk, WalkError, foot_slip};
 use crate::glb::Clip;
-use crate::model::{Canonical, MuscleShape};
+use crate::model::Canonical;
 use crate::morph::skin::{SkinError, SkinOptions};
 use glam::{DAffine3, DVec3};
 use std::time::Instant;
@@ -174,7 +174,7 @@ pub fn walk(
                 .collect(),
         );
         if k < per {
-            let shapes: Vec<MuscleShape> = model.muscles.iter().map(|m| m.shape(&world)).collect();
+            let shapes = model.muscle_shapes(&world);
             let start = Instant::now();
             let skin = weights.deform(model, &world, &shapes);
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);

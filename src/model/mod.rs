@@ -275,10 +275,19 @@ impl Canonical {
             .collect()
     }
 
+    /// Every muscle's shape with the segments at `world` (one transform per segment):
+    /// re-shaped from its attachments, volume kept.
+    pub fn muscle_shapes(&self, world: &[DAffine3]) -> Vec<MuscleShape> {
+        self.muscles.iter().map(|m| m.shape(world)).collect()
+    }
+
     /// Muscle surfaces (octagonal generalized cylinders) in world coordinates, rest pose.
     pub fn muscle_meshes_world(&self) -> Vec<TriMesh> {
         let rest = self.rest_transforms();
-        self.muscles.iter().map(|m| m.shape(&rest).mesh()).collect()
+        self.muscle_shapes(&rest)
+            .iter()
+            .map(MuscleShape::mesh)
+            .collect()
     }
 
     /// Tissue ellipsoid meshes in world coordinates, rest pose.

@@ -151,7 +151,7 @@ pub fn morphed_model(
         t.radii = radii;
     }
     let frames: Vec<DAffine3> = out.segments.iter().map(|s| s.world_from_segment).collect();
-    let shapes: Vec<_> = out.muscles.iter().map(|m| m.shape(&frames)).collect();
+    let shapes = out.muscle_shapes(&frames);
     // A bone anchor is fixed in its segment's (scaled) frame; a muscle anchor's parameters
     // are relative to the slices, but its offset and residual are lengths: they scale with
     // the slices under them.

@@ -121,7 +121,7 @@ impl Targets {
     /// measured markers in the world frame.
     pub fn of(morphed: &Canonical, markers: &[DVec3]) -> Targets {
         let frames = morphed.rest_transforms();
-        let shapes: Vec<_> = morphed.muscles.iter().map(|m| m.shape(&frames)).collect();
+        let shapes = morphed.muscle_shapes(&frames);
         Targets {
             features: morphed
                 .features
