@@ -282,7 +282,7 @@ impl Writer {
         };
         let targets = (!morph.is_empty()).then_some(morph);
         let pos: Vec<[f32; 3]> = mesh.positions.iter().map(|p| v32(*p)).collect();
-        let nrm: Vec<[f32; 3]> = mesh.vertex_normals().iter().map(|n| v32(*n)).collect();
+        let nrm: Vec<[f32; 3]> = rest_normals.iter().map(|n| v32(*n)).collect();
         let mut attributes = BTreeMap::new();
         attributes.insert(
             Checked::Valid(json::mesh::Semantic::Positions),

@@ -52,7 +52,8 @@ fn limb_segments(model: &Canonical) -> Vec<usize> {
     out
 }
 
-/// Lowest point of each hoof bone at `world` (the hooves' ground contact).
+/// Lowest point of each hoof bone at `world` (the hooves' ground contact). Unlike the
+/// walk's fixed ground point it does not depend on the pose the model was captured in.
 fn lowest_hoof(model: &Canonical, world: &[DAffine3]) -> f64 {
     Limb::ALL
         .iter()

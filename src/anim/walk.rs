@@ -151,22 +151,7 @@ impl Walk {
         let mut levers = [(0usize, 0usize); 4];
         for (k, limb) in Limb::ALL.iter().enumerate() {
             let seg = find(&limb.hoof_segment())?;
-            let frame = model.segments[seg].world_from_segment;
-            // The hoof's ground point: the lowest point of its bone, else its tip.
-            let low = model
-                .bones
-                .iter()
-                .filter(|b| b.segment == seg)
-                .flat_map(|b| b.mesh.positions.iter())
-                .map(|p| frame.transform_point3(*p))
-                .min_by(|a, b| a.y.total_cmp(&b.y))
-                .unwrap_or_else(|| frame.transform_point3(model.segments[seg].tip));
-            hooves[k] = (
-                seg,
-                frame
-                    .inverse()
-                    .transform_point3(DVec3::new(low.x, 0.0, low.z)),
-            );
+            hooves[k] = (seg, ground_point(model, seg));
             let (upper, fetlock) = if limb.fore() {
                 ("humerus", "fore_p1")
             } else {
@@ -420,8 +405,7 @@ impl Walk {
                 p.world(model)[s].transform_point3(q)
             };
             // Grid indices of this limb's stance, from touchdown, and its swing.
-            let start = (limb.footfall() * n as f64).round() as usize;
-            let stance_n = (limb.duty() * n as f64).round() as usize;
+            let (start, stance_n) = Self::stance_window(*limb);
             // The hoof lands where the curves put it, and stays there.
             let t0 = start as f64 / n as f64;
             let p = hoof(t0);
@@ -638,17 +622,42 @@ impl Walk {
     /// Whether `limb`'s hoof is held on the ground at stride phase `t`: its stance on the
     /// fine grid, up to the last grid step before lift-off.
     pub fn planted(limb: Limb, t: f64) -> bool {
+        let (start, stance) = Self::stance_window(limb);
+        let j = (t * Self::FINE as f64 - start as f64).rem_euclid(Self::FINE as f64);
+        j <= stance as f64 - 1.0
+    }
+
+    /// `limb`'s stance on the fine grid: the sample of its touchdown and how many samples
+    /// it stays down.
+    fn stance_window(limb: Limb) -> (usize, usize) {
         let n = Self::FINE as f64;
-        let start = (limb.footfall() * n).round();
-        let stance = (limb.duty() * n).round();
-        let j = (t * n - start).rem_euclid(n);
-        j <= stance - 1.0
+        (
+            (limb.footfall() * n).round() as usize,
+            (limb.duty() * n).round() as usize,
+        )
     }
 
     /// Frames in one stride at `fps`.
     pub fn frames_per_stride(&self, fps: f64) -> usize {
         (self.stride_s * fps).round().max(4.0) as usize
     }
+}
+
+/// The ground point of the hoof on segment `seg`, in the segment's frame: under the
+/// lowest point of its bone at rest (else its tip), on the ground plane.
+pub(crate) fn ground_point(model: &Canonical, seg: usize) -> DVec3 {
+    let frame = model.segments[seg].world_from_segment;
+    let low = model
+        .bones
+        .iter()
+        .filter(|b| b.segment == seg)
+        .flat_map(|b| b.mesh.positions.iter())
+        .map(|p| frame.transform_point3(*p))
+        .min_by(|a, b| a.y.total_cmp(&b.y))
+        .unwrap_or_else(|| frame.transform_point3(model.segments[seg].tip));
+    frame
+        .inverse()
+        .transform_point3(DVec3::new(low.x, 0.0, low.z))
 }
 
 /// Keeps the mean and the first `k` harmonics of the periodic samples `v` (a truncated
