@@ -2,27 +2,9 @@
 //! validates, holds the walk the way stock viewers play it, and reads back as the model.
 
 use crate::gltf_validator::validate;
-use crate::util::{canter, root, stderr, stdout, tempdir};
+use crate::util::{canter, morphed_pony, root, stderr, stdout, tempdir};
 use serde_json::Value;
 use std::path::Path;
-
-/// Synthesises a pony and morphs the canonical to its markers in `dir`; returns the
-/// morphed model's path.
-fn morphed_pony(dir: &Path) -> std::path::PathBuf {
-    let o = canter(
-        dir,
-        &[
-            "synth", "--preset", "pony", "--seed", "3", "--out", "target",
-        ],
-    );
-    assert!(o.status.success(), "synth: {}", stderr(&o));
-    let o = canter(
-        dir,
-        &["morph", "--markers", "target/markers.csv", "--out", "m"],
-    );
-    assert!(o.status.success(), "morph: {}", stderr(&o));
-    dir.join("m/morphed.glb")
-}
 
 /// The validator's error count, with its messages on failure.
 fn assert_valid(file: &Path) {
@@ -47,7 +29,7 @@ fn assert_valid(file: &Path) {
 fn a_morphed_pony_walks_into_a_valid_glb() {
     let tmp = tempdir();
     let d = tmp.path();
-    let morphed = morphed_pony(d);
+    let morphed = morphed_pony(d, 3);
     let o = canter(
         d,
         &[

@@ -151,28 +151,7 @@ fn blender_imports_an_animated_walk_with_its_skin_markers_and_action_length() {
     };
     let tmp = tempdir();
     let d = tmp.path();
-    let o = canter(
-        d,
-        &[
-            "synth", "--preset", "pony", "--seed", "7", "--out", "target",
-        ],
-    );
-    assert!(o.status.success(), "synth: {}", stderr(&o));
-    let canonical = root().join("canonical/horse.glb");
-    let o = canter(
-        d,
-        &[
-            "morph",
-            "--markers",
-            "target/markers.csv",
-            "--canonical",
-            canonical.to_str().expect("utf8"),
-            "--out",
-            "m",
-        ],
-    );
-    assert!(o.status.success(), "morph: {}", stderr(&o));
-    let morphed = d.join("m/morphed.glb");
+    let morphed = morphed_pony(d, 7);
     let model = read_model(&morphed);
 
     let (cycles, fps) = (2.0, 30.0);

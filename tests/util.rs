@@ -32,6 +32,25 @@ pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("tempdir")
 }
 
+/// Synthesises a pony (`seed`) in `dir/target` and morphs the bundled canonical to its
+/// markers in `dir/m`; returns the morphed model's path.
+pub fn morphed_pony(dir: &Path, seed: u32) -> PathBuf {
+    let seed = seed.to_string();
+    let o = canter(
+        dir,
+        &[
+            "synth", "--preset", "pony", "--seed", &seed, "--out", "target",
+        ],
+    );
+    assert!(o.status.success(), "synth: {}", stderr(&o));
+    let o = canter(
+        dir,
+        &["morph", "--markers", "target/markers.csv", "--out", "m"],
+    );
+    assert!(o.status.success(), "morph: {}", stderr(&o));
+    dir.join("m/morphed.glb")
+}
+
 /// Copies the horse spec into `dir/spec` and returns that path.
 pub fn copy_spec(dir: &Path) -> PathBuf {
     let to = dir.join("spec");
