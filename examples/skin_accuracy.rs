@@ -38,15 +38,7 @@ fn main() -> anyhow::Result<()> {
             canter::morph::morph_skin(&without, &mut a)?;
             canter::morph::morph_skin(&with, &mut b)?;
             let bl = s.truth.body_length();
-            let markers = (a
-                .model
-                .markers
-                .iter()
-                .zip(&a.markers)
-                .map(|(k, p)| k.position.distance_squared(*p))
-                .sum::<f64>()
-                / 89.0)
-                .sqrt();
+            let markers = a.marker_rms();
             let skin = |m: &canter::model::Canonical| {
                 canter::report::compare_to_truth(m, &s.truth)
                     .and_then(|c| c.skin_rms_pct)

@@ -82,15 +82,7 @@ fn morphed_skin_keeps_topology_and_fits_markers_and_truth() {
             );
             assert!(m.model.skin.mesh.positions.iter().all(|p| p.is_finite()));
             let bl = s.truth.body_length();
-            let rms = (m
-                .model
-                .markers
-                .iter()
-                .zip(&m.markers)
-                .map(|(k, p)| k.position.distance_squared(*p))
-                .sum::<f64>()
-                / 89.0)
-                .sqrt();
+            let rms = m.marker_rms();
             let marker_pct = 100.0 * rms / bl;
             let skin_pct = skin_error(&m.model, &s.truth);
             assert!(

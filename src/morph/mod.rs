@@ -61,6 +61,22 @@ pub struct ComponentMorph {
     pub scales: Vec<AppliedScale>,
 }
 
+impl ComponentMorph {
+    /// Root mean square distance, metres, of the model's marker vertices from the target's
+    /// markers (after [`morph_skin`], how well the skin passes through them).
+    pub fn marker_rms(&self) -> f64 {
+        let n = self.model.markers.len().min(self.markers.len()).max(1) as f64;
+        let sum: f64 = self
+            .model
+            .markers
+            .iter()
+            .zip(&self.markers)
+            .map(|(k, p)| k.position.distance_squared(*p))
+            .sum();
+        (sum / n).sqrt()
+    }
+}
+
 /// Markers the morph cannot do without, one of each group: a fore and a hind hoof (ground
 /// and heading), a tuber coxae and the tail base (root frame, §3.2). A missing twin is
 /// estimated from the one taken, so half a horse, one side digitized, already morphs.
