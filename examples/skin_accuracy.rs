@@ -40,7 +40,7 @@ fn main() -> anyhow::Result<()> {
             let bl = s.truth.body_length();
             let markers = a.marker_rms();
             let skin = |m: &canter::model::Canonical| {
-                canter::report::compare_to_truth(m, &s.truth)
+                canter::report::compare_to_truth(m, &s.truth, &canonical)
                     .and_then(|c| c.skin_rms_pct)
                     .unwrap_or(f64::NAN)
             };

@@ -562,8 +562,26 @@ pub struct TruthComparison {
     pub ruled_joint_rms_pct: f64,
     /// The worst segment and its error, %.
     pub worst: (String, f64),
-    /// Skin vertices against the truth's (same topology), r.m.s., %; null without skin.
+    /// Skin vertices against the truth's (same topology), r.m.s., %; null without skin
+    /// or when the truth's skin has its own topology (a posed target).
     pub skin_rms_pct: Option<f64>,
+    /// The skin against the truth's skin by surface distance both ways, % of the true
+    /// body length (mean, 99th percentile, max); null without skin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skin_distance_pct: Option<crate::geometry::distance::SurfaceDistance>,
+    /// Joint turns against the truth's, degrees, over the segments with markers of their
+    /// own (a joint rule): the worst segment and its error, and the r.m.s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_angle_deg: Option<AngleError>,
+}
+
+/// Joint angle errors against a truth.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct AngleError {
+    /// R.m.s. over the segments compared, degrees.
+    pub rms: f64,
+    /// The worst segment and its error, degrees.
+    pub worst: (String, f64),
 }
 
 /// report.json: everything about one morph.
@@ -601,6 +619,12 @@ pub struct MorphReport {
     /// With a synthetic target's truth.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<TruthComparison>,
+    /// How each joint is turned from the canonical's standing angle (§7), parents first.
+    #[serde(default)]
+    pub posture: Vec<crate::morph::posture::JointAngle>,
+    /// Whether the morphed skin is whole: torn edges and new folds against the canonical's.
+    #[serde(default)]
+    pub skin_quality: crate::morph::skin_quality::SkinQuality,
 }
 
 impl MorphReport {
@@ -677,6 +701,35 @@ impl MorphReport {
             "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, total {:.0} ms",
             t.components, t.skin, t.report, t.total
         );
+        let q = &self.skin_quality;
+        let _ = writeln!(
+            s,
+            "skin quality: {} torn edges, {} new folds, largest edge ratio {:.1}{}",
+            q.torn_edges,
+            q.new_folds,
+            q.max_edge_ratio,
+            if q.whole() {
+                ""
+            } else {
+                " (look at the skin: a seam or a joint is torn or folded)"
+            }
+        );
+        let mut turned: Vec<&crate::morph::posture::JointAngle> =
+            self.posture.iter().filter(|j| j.total_deg >= 5.0).collect();
+        turned.sort_by(|a, b| b.total_deg.total_cmp(&a.total_deg));
+        if !turned.is_empty() {
+            let list: Vec<String> = turned
+                .iter()
+                .take(6)
+                .map(|j| format!("{} {:.0}°", j.segment, j.total_deg))
+                .collect();
+            let _ = writeln!(
+                s,
+                "posture: {} joints turned 5° or more from the canonical's stance: {}",
+                turned.len(),
+                list.join(", ")
+            );
+        }
         if let Some(tr) = &self.truth {
             let _ = writeln!(
                 s,
@@ -689,6 +742,20 @@ impl MorphReport {
                     .map(|v| format!("; skin {v:.2} % r.m.s."))
                     .unwrap_or_default()
             );
+            if let Some(d) = &tr.skin_distance_pct {
+                let _ = writeln!(
+                    s,
+                    "against the truth's skin: {:.2} % mean surface distance both ways, {:.2} % at the 99th percentile",
+                    d.mean, d.p99
+                );
+            }
+            if let Some(a) = &tr.joint_angle_deg {
+                let _ = writeln!(
+                    s,
+                    "against the truth's joint angles: {:.1}° r.m.s., worst {} {:.1}°",
+                    a.rms, a.worst.0, a.worst.1
+                );
+            }
         }
         let measured = self.markers.iter().any(|r| !r.estimated);
         if measured {
@@ -827,6 +894,11 @@ pub fn morph_input(
         markers,
         measurements,
         truth: None,
+        posture: crate::morph::posture::joint_angles(&m.model, canonical),
+        skin_quality: crate::morph::skin_quality::skin_quality(
+            &canonical.skin.mesh,
+            &m.model.skin.mesh.positions,
+        ),
     };
     report.summarise();
     Ok(MorphRun { morph: m, report })
@@ -835,7 +907,11 @@ pub fn morph_input(
 /// Compares `got` (a morph with its skin) with a synthetic target's `truth` (same
 /// hierarchy and skin topology), after the best rigid fit (the two world frames may differ
 /// by one): joint centres and skin vertices, in % of the true body length.
-pub fn compare_to_truth(got: &Canonical, truth: &Canonical) -> Option<TruthComparison> {
+pub fn compare_to_truth(
+    got: &Canonical,
+    truth: &Canonical,
+    canonical: &Canonical,
+) -> Option<TruthComparison> {
     if got.segments.len() != truth.segments.len() {
         return None;
     }
@@ -863,7 +939,8 @@ pub fn compare_to_truth(got: &Canonical, truth: &Canonical) -> Option<TruthCompa
         }
     }
     let (sa, sb) = (&got.skin.mesh.positions, &truth.skin.mesh.positions);
-    let skin_rms_pct = (!sa.is_empty() && sa.len() == sb.len())
+    let same_topology = got.skin.mesh.triangles == truth.skin.mesh.triangles;
+    let skin_rms_pct = (!sa.is_empty() && sa.len() == sb.len() && same_topology)
         .then(|| {
             let g = crate::morph::fit::fit(sa, sb, false)?;
             let ss: f64 = sa
@@ -874,10 +951,42 @@ pub fn compare_to_truth(got: &Canonical, truth: &Canonical) -> Option<TruthCompa
             Some(100.0 * (ss / sa.len() as f64).sqrt() / bl)
         })
         .flatten();
+    let skin_distance_pct = (!sa.is_empty() && !sb.is_empty() && !same_topology).then(|| {
+        let d =
+            crate::geometry::distance::surface_distance(&got.skin.mesh, &truth.skin.mesh, &|p| {
+                f.apply(p)
+            });
+        let pct = |x: f64| 100.0 * x / bl;
+        crate::geometry::distance::SurfaceDistance {
+            mean: pct(d.mean),
+            p99: pct(d.p99),
+            max: pct(d.max),
+        }
+    });
+    let errors = crate::morph::posture::turn_errors(got, truth, canonical);
+    let compared: Vec<(usize, f64)> = errors
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| rules[*i].as_ref().is_some_and(|r| r.len() >= 2))
+        .map(|(i, e)| (i, *e))
+        .collect();
+    let joint_angle_deg = (!compared.is_empty()).then(|| {
+        let (wi, we) = compared
+            .iter()
+            .copied()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        AngleError {
+            rms: (compared.iter().map(|(_, e)| e * e).sum::<f64>() / compared.len() as f64).sqrt(),
+            worst: (got.segments[wi].name.clone(), we),
+        }
+    });
     Some(TruthComparison {
         joint_rms_pct: 100.0 * (all / a.len() as f64).sqrt() / bl,
         ruled_joint_rms_pct: 100.0 * (ruled / nr.max(1) as f64).sqrt() / bl,
         worst: (worst.0, 100.0 * worst.1 / bl),
         skin_rms_pct,
+        skin_distance_pct,
+        joint_angle_deg,
     })
 }

@@ -57,7 +57,7 @@ fn flagged(rows: &[MarkerFit]) -> Vec<String> {
 
 /// Skin r.m.s. against the truth's skin after the best rigid fit, % of body length.
 fn skin_error(got: &Canonical, truth: &Canonical) -> f64 {
-    canter::report::compare_to_truth(got, truth)
+    canter::report::compare_to_truth(got, truth, canonical())
         .and_then(|c| c.skin_rms_pct)
         .expect("comparison")
 }

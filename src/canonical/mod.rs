@@ -114,13 +114,7 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
 
     let params = &spec.creature.skin;
     let shapes: Vec<_> = muscles.iter().map(|m| m.shape(&world)).collect();
-    let field = skin::field(&r, &shapes, params);
-    let mut mesh =
-        crate::geometry::implicit::polygonize(&field, params.cell, &|f| progress(Stage::Skin, f));
-    mesh.keep_largest_component();
-    progress(Stage::Relax, 0.0);
-    crate::geometry::implicit::relax(&mut mesh, &field, params.relax_passes, params.cell);
-    progress(Stage::Relax, 1.0);
+    let mesh = skin_surface(&r, &shapes, params, params.cell, progress);
 
     progress(Stage::Features, 0.0);
     let skin_bvh = crate::geometry::Bvh::new(&mesh);
@@ -160,6 +154,27 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
         zones,
         morph: r.morph.clone(),
     })
+}
+
+/// The skin as the builder makes it: the smooth implicit union of the bones the skin wraps,
+/// the muscle `shapes` and the tissue of `r` (all in world coordinates, in whatever pose
+/// `r` holds them), polygonized on a grid of `cell` metres and relaxed. Synthetic posed
+/// targets get their skin this way too, independently of the morph's interpolants.
+pub fn skin_surface(
+    r: &Resolved,
+    shapes: &[crate::model::MuscleShape],
+    params: &crate::spec::SkinParams,
+    cell: f64,
+    progress: &(dyn Fn(Stage, f64) + Sync),
+) -> TriMesh {
+    let field = skin::field(r, shapes, params);
+    let mut mesh =
+        crate::geometry::implicit::polygonize(&field, cell, &|f| progress(Stage::Skin, f));
+    mesh.keep_largest_component();
+    progress(Stage::Relax, 0.0);
+    crate::geometry::implicit::relax(&mut mesh, &field, params.relax_passes, cell);
+    progress(Stage::Relax, 1.0);
+    mesh
 }
 
 fn segments(r: &Resolved) -> Vec<Segment> {

@@ -112,6 +112,17 @@ pub struct SynthArgs {
     /// Directory for markers.csv, tape.csv and truth.glb.
     #[arg(long)]
     pub out: PathBuf,
+    /// Stand the horse in a posture: a name (head-left, head-right, head-up, head-down,
+    /// grazing, fore-forward, fore-back, resting-hind, weight-shift, barn, knee-flexed,
+    /// hock-flexed), walk:PHASE (0 to 1), random (drawn from the seed), or
+    /// segment:flex|yaw|roll=degrees,… Its skin is then built anew from the posed
+    /// components, and pose.json records the turns and the true joint angles.
+    #[arg(long)]
+    pub pose: Option<String>,
+    /// The spec the canonical was built from, for a posed target's skin (default:
+    /// canonical/horse).
+    #[arg(long)]
+    pub spec: Option<PathBuf>,
 }
 
 /// Morphs `canonical` to the input of `a` (markers or tape) with the skin interpolants
@@ -164,7 +175,7 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         mut report,
     } = morph_and_report(a, &canonical, &rbf, setup)?;
     if let Some(t) = &a.truth {
-        report.truth = report::compare_to_truth(&m.model, &paths::load_model(t)?);
+        report.truth = report::compare_to_truth(&m.model, &paths::load_model(t)?, &canonical);
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
@@ -244,17 +255,50 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     );
     let canonical_path = paths::canonical_model(a.canonical.as_deref());
     let canonical = paths::load_model(&canonical_path)?;
-    let s = crate::synth::synth(
-        &canonical,
-        &crate::synth::SynthOptions {
-            preset,
-            seed: a.seed,
-            noise: a.noise_mm * 1e-3 * a.scale,
-            scale: a.scale,
-        },
-    );
+    let options = crate::synth::SynthOptions {
+        preset,
+        seed: a.seed,
+        noise: a.noise_mm * 1e-3 * a.scale,
+        scale: a.scale,
+    };
+    let posture = match a.pose.as_deref() {
+        None => None,
+        Some("random") => Some(crate::synth::posture::Posture::random(
+            &mut crate::synth::Rng::new(a.seed.wrapping_mul(31).wrapping_add(17)),
+        )),
+        Some(name) => Some(
+            crate::synth::posture::Posture::named(name, &canonical)
+                .map_err(anyhow::Error::msg)
+                .context("--pose")?,
+        ),
+    };
+    let s = match &posture {
+        None => crate::synth::synth(&canonical, &options),
+        Some(posture) => {
+            let dir = a
+                .spec
+                .clone()
+                .unwrap_or_else(|| paths::bundled("canonical/horse"));
+            let spec = crate::spec::Spec::load(&dir)?;
+            let resolved = spec.resolve()?;
+            let source = crate::synth::SkinSource::new(&resolved, &spec.creature.skin);
+            crate::synth::synth_posed(&canonical, source, &options, posture)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("--spec {}", dir.display()))?
+        }
+    };
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
+    if let Some(posture) = &posture {
+        let record = serde_json::json!({
+            "posture": posture,
+            "joints": crate::morph::posture::joint_angles(&s.truth, &canonical),
+        });
+        paths::write_atomic(
+            &a.out.join("pose.json"),
+            serde_json::to_string_pretty(&record)?.as_bytes(),
+        )?;
+    }
     let mut set = input::MarkerSet::new();
     for (info, p) in crate::protocol::markers().iter().zip(&s.markers) {
         set.set(&info.id, Some(*p))?;

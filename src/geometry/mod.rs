@@ -5,6 +5,7 @@
 //! Everything here is pure: no IO, f64, metres, in whatever frame the caller names.
 
 pub mod bvh;
+pub mod distance;
 pub mod implicit;
 pub mod mesh;
 pub mod shapes;

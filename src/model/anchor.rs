@@ -102,6 +102,26 @@ impl Anchor {
         }
     }
 
+    /// `p` anchored to the same component as `self` (same bone, muscle or tissue), with
+    /// the segments at `frames`, the muscles' `shapes` and `tissues`: how a warped or posed
+    /// model re-attaches its skin vertices.
+    pub fn reattached(
+        &self,
+        p: DVec3,
+        frames: &[DAffine3],
+        shapes: &[MuscleShape],
+        tissues: &[Tissue],
+    ) -> Anchor {
+        match *self {
+            Anchor::Bone { segment, .. } => Anchor::on_bone(segment, &frames[segment], p),
+            Anchor::Muscle { muscle, .. } => Anchor::on_muscle(muscle, &shapes[muscle], p),
+            Anchor::Tissue { tissue, .. } => {
+                let t = &tissues[tissue];
+                Anchor::on_tissue(tissue, t, &frames[t.segment], p)
+            }
+        }
+    }
+
     /// Anchors `p` to segment `segment` at `world_from_segment`.
     pub fn on_bone(segment: usize, world_from_segment: &DAffine3, p: DVec3) -> Anchor {
         Anchor::Bone {

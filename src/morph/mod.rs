@@ -3,6 +3,7 @@
 //! bones, muscles and tissue, inside out.
 
 pub mod fit;
+pub mod posture;
 pub mod rules;
 
 pub use rules::{MorphRules, ScaleRule};
@@ -10,6 +11,7 @@ pub mod align;
 pub mod components;
 pub mod hierarchy;
 pub mod skin;
+pub mod skin_quality;
 pub mod tape;
 
 pub use components::AppliedScale;

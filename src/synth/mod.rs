@@ -5,7 +5,12 @@
 //!
 //! The target shares the canonical's parameterisation (it is the same layered model,
 //! warped), so it tests the inverse problem (recovering a known deformation from markers or
-//! tape), not the model's realism.
+//! tape), not the model's realism. A target in a [`posture::Posture`] (head turned, a leg
+//! resting, a frame of the walk) gets its skin anew from its posed components
+//! ([`posed::posed_truth`]), so it no longer shares the canonical's posture or skin.
+
+pub mod posed;
+pub mod posture;
 
 use crate::canonical::segment_frame;
 use crate::geometry::TriMesh;
@@ -211,10 +216,82 @@ pub struct SynthOptions {
 
 /// Makes a synthetic target from `canonical`.
 pub fn synth(canonical: &Canonical, o: &SynthOptions) -> Synth {
+    synth_with(canonical, o, &|truth, _| truth)
+}
+
+/// The spec a posed target's skin is built from: the canonical's resolved spec and its
+/// skin parameters.
+#[derive(Clone, Copy, Debug)]
+pub struct SkinSource<'a> {
+    /// The canonical's spec, resolved.
+    pub resolved: &'a crate::spec::Resolved,
+    /// Its skin parameters.
+    pub params: &'a crate::spec::SkinParams,
+    /// Grid spacing of the posed skin at the canonical's size, metres (the spec's `cell`
+    /// gives the canonical's vertex count; twice that, a quarter of it, for quick tests).
+    pub cell: f64,
+}
+
+impl<'a> SkinSource<'a> {
+    /// The skin of `resolved` with `params`, at the spec's own grid spacing.
+    pub fn new(resolved: &'a crate::spec::Resolved, params: &'a crate::spec::SkinParams) -> Self {
+        SkinSource {
+            resolved,
+            params,
+            cell: params.cell,
+        }
+    }
+}
+
+/// Makes a synthetic target from `canonical` standing in `posture`, its skin built anew
+/// from the posed components by the builder's implicit surface (`skin` must be the spec
+/// `canonical` was built from). Returns an error when the spec does not match the model.
+pub fn synth_posed(
+    canonical: &Canonical,
+    skin: SkinSource,
+    o: &SynthOptions,
+    posture: &posture::Posture,
+) -> Result<Synth, String> {
+    let names = |a: Vec<&str>, b: Vec<&str>| a == b;
+    if !names(
+        canonical.segments.iter().map(|s| s.name.as_str()).collect(),
+        skin.resolved
+            .segments
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect(),
+    ) || canonical.tissues.len() != skin.resolved.tissues.len()
+    {
+        return Err(
+            "the spec does not match the canonical model (other segments or tissue): \
+             rebuild the model or give its spec"
+                .into(),
+        );
+    }
+    let cell = skin.cell;
+    Ok(synth_with(canonical, o, &|truth, prop| {
+        posed::posed_truth(
+            &truth,
+            skin.resolved,
+            skin.params,
+            prop,
+            posture,
+            cell * prop.size.clamp(0.1, 2.0),
+        )
+    }))
+}
+
+/// [`synth`] with the warped truth passed through `finish` (a posture) before the
+/// markers are taken from it.
+fn synth_with(
+    canonical: &Canonical,
+    o: &SynthOptions,
+    finish: &dyn Fn(Canonical, &Proportions) -> Canonical,
+) -> Synth {
     let mut rng = Rng::new(o.seed);
     let mut prop = Proportions::of(o.preset, &mut rng);
     prop.size *= o.scale;
-    let truth = warp_model(canonical, &prop);
+    let truth = finish(warp_model(canonical, &prop), &prop);
     let frame = Similarity {
         rotation: rng.rotation(),
         scale: 1.0,
@@ -317,14 +394,8 @@ pub fn warp_model(c: &Canonical, prop: &Proportions) -> Canonical {
         *p = prop.warp(*p);
     }
     let shapes = out.muscle_shapes(&frames);
-    let reattach = |a: &Anchor, p: DVec3| match *a {
-        Anchor::Bone { segment, .. } => Anchor::on_bone(segment, &frames[segment], p),
-        Anchor::Muscle { muscle, .. } => Anchor::on_muscle(muscle, &shapes[muscle], p),
-        Anchor::Tissue { tissue, .. } => {
-            let t = &out.tissues[tissue];
-            Anchor::on_tissue(tissue, t, &frames[t.segment], p)
-        }
-    };
+    let tissues = out.tissues.clone();
+    let reattach = |a: &Anchor, p: DVec3| a.reattached(p, &frames, &shapes, &tissues);
     for f in &mut out.features {
         f.anchor = reattach(&f.anchor, out.skin.mesh.positions[f.vertex as usize]);
     }

@@ -1,0 +1,151 @@
+//! A synthetic target in a posture. Its components are the warped truth's with the
+//! segments turned ([`Posture`]); its skin is built anew from those posed components by the
+//! canonical builder's own implicit surface ([`crate::canonical::skin_surface`]), not by the
+//! morph's interpolants, so a morph compared with it is checked by an independent method.
+//! The new skin has its own topology: compare by surface distance.
+
+use super::Proportions;
+use super::posture::Posture;
+use crate::geometry::{Bvh, TriMesh};
+use crate::model::{Canonical, SkinMesh};
+use crate::spec::{Resolved, SkinParams};
+use glam::{DAffine3, DMat3, DVec3};
+use rayon::prelude::*;
+
+/// The spec's bones and tissue carried onto the target: the warp `prop` (pointwise for
+/// centres, its local stretch for radii), then each segment's rigid turn `posed[i] ·
+/// rest[i]⁻¹`. Tissue comes from the posed `truth` itself.
+fn posed_resolved(
+    r: &Resolved,
+    truth: &Canonical,
+    prop: &Proportions,
+    posed: &[DAffine3],
+) -> Resolved {
+    let rest = truth.rest_transforms();
+    let turn: Vec<DAffine3> = posed
+        .iter()
+        .zip(&rest)
+        .map(|(p, w)| *p * w.inverse())
+        .collect();
+    let mut out = r.clone();
+    for (i, s) in out.segments.iter_mut().enumerate() {
+        let Some(b) = s.bone.as_mut() else { continue };
+        let t = turn[i];
+        for tube in &mut b.tubes {
+            let mid = tube.sections[tube.sections.len() / 2].center;
+            tube.side = (t.matrix3 * (prop.jacobian(mid) * tube.side)).normalize_or(tube.side);
+            for sec in &mut tube.sections {
+                let g = prop.jacobian(sec.center).determinant().abs().cbrt();
+                sec.center = t.transform_point3(prop.warp(sec.center));
+                sec.ru *= g;
+                sec.rv *= g;
+            }
+        }
+        for blob in &mut b.blobs {
+            let jac = prop.jacobian(blob.center);
+            for k in 0..3 {
+                blob.radii[k] *= (jac * blob.axes.col(k)).length();
+            }
+            blob.center = t.transform_point3(prop.warp(blob.center));
+            blob.axes = t.matrix3 * blob.axes;
+        }
+    }
+    for (def, tissue) in out.tissues.iter_mut().zip(&truth.tissues) {
+        let w = posed[tissue.segment];
+        def.blob.center = w.transform_point3(tissue.center);
+        def.blob.axes = w.matrix3 * DMat3::from_quat(tissue.rotation);
+        def.blob.radii = tissue.radii;
+    }
+    out
+}
+
+/// The lowest point of the hoof bones of `model` with its segments at `world`.
+fn lowest_hoof(model: &Canonical, world: &[DAffine3]) -> f64 {
+    model
+        .bones
+        .iter()
+        .filter(|b| b.name.ends_with("_p3"))
+        .flat_map(|b| {
+            b.mesh
+                .positions
+                .iter()
+                .map(|p| world[b.segment].transform_point3(*p).y)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The nearest vertex of `mesh` to `p`.
+fn nearest(mesh: &TriMesh, bvh: &Bvh, p: DVec3) -> u32 {
+    crate::canonical::nearest_vertex(mesh, bvh, p)
+}
+
+/// `truth` (a warped canonical standing square, built from `r` with the skin `params`)
+/// in `posture`, its skin made anew from the posed components on a grid of `cell` metres.
+/// The hooves stay on the ground (the lowest hoof where it was).
+pub fn posed_truth(
+    truth: &Canonical,
+    r: &Resolved,
+    params: &SkinParams,
+    prop: &Proportions,
+    posture: &Posture,
+    cell: f64,
+) -> Canonical {
+    let mut pose = posture.pose(truth);
+    let rest = truth.rest_transforms();
+    let lift = lowest_hoof(truth, &pose.world(truth)) - lowest_hoof(truth, &rest);
+    if lift.is_finite() {
+        pose.body = DAffine3::from_translation(DVec3::new(0.0, -lift, 0.0)) * pose.body;
+    }
+    let world = pose.world(truth);
+    let shapes = truth.muscle_shapes(&world);
+    let resolved = posed_resolved(r, truth, prop, &world);
+    let mesh = crate::canonical::skin_surface(&resolved, &shapes, params, cell, &|_, _| {});
+    let bvh = Bvh::new(&mesh);
+
+    let mut out = truth.clone();
+    for (i, s) in out.segments.iter_mut().enumerate() {
+        s.world_from_segment = world[i];
+        s.parent_from_segment = match s.parent {
+            Some(p) => world[p].inverse() * world[i],
+            None => world[i],
+        };
+    }
+    // Each new vertex takes the zone of the nearest posed feature point.
+    let feature_at: Vec<DVec3> = truth
+        .features
+        .par_iter()
+        .map(|f| f.anchor.position(&world, &shapes, &truth.tissues))
+        .collect();
+    let feature_zone: Vec<u16> = truth
+        .features
+        .iter()
+        .map(|f| truth.skin.zone.get(f.vertex as usize).copied().unwrap_or(0))
+        .collect();
+    let zone: Vec<u16> = mesh
+        .positions
+        .par_iter()
+        .map(|v| {
+            feature_at
+                .iter()
+                .enumerate()
+                .min_by(|a, b| {
+                    a.1.distance_squared(*v)
+                        .total_cmp(&b.1.distance_squared(*v))
+                })
+                .map_or(0, |(k, _)| feature_zone[k])
+        })
+        .collect();
+    for (f, p) in out.features.iter_mut().zip(&feature_at) {
+        f.vertex = nearest(&mesh, &bvh, *p);
+    }
+    for m in &mut out.markers {
+        let at = m.anchor.position(&world, &shapes, &truth.tissues);
+        m.vertex = nearest(&mesh, &bvh, at);
+        m.position = mesh.positions[m.vertex as usize];
+        m.anchor = m
+            .anchor
+            .reattached(m.position, &world, &shapes, &truth.tissues);
+    }
+    out.skin = SkinMesh { mesh, zone };
+    out
+}
