@@ -13,4 +13,5 @@ mod export;
 mod gltf_validator;
 mod input;
 mod morph;
+mod posture;
 mod skin;

@@ -89,49 +89,102 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
     Some((out, estimated))
 }
 
-/// The rigid motion from the digitizer frame to the world frame, given a complete marker
-/// set and the canonical's markers.
-pub fn world_frame(canonical: &[DVec3], target: &[DVec3]) -> Option<Similarity> {
-    // A first orientation from all markers.
-    let rough = fit(target, canonical, false)?;
-    let t: Vec<DVec3> = target.iter().map(|p| rough.apply(*p)).collect();
-    let get = |id: &str| index(id).map(|i| t[i]);
-    // Ground normal: the cross product of the hoof quadrilateral's diagonals.
-    let (lf, rf, lh, rh) = (
-        get(HOOVES[0])?,
-        get(HOOVES[1])?,
-        get(HOOVES[2])?,
-        get(HOOVES[3])?,
-    );
-    let mut up = (lf - rh).cross(rf - lh).normalize_or(DVec3::Y);
-    if up.y < 0.0 {
-        up = -up;
+/// Markers on the trunk (spine, ribs, sternum, pelvis): they keep their places however
+/// the horse holds its head, neck, tail and legs, so the digitizer frame is found from
+/// them, never from a turned head or a stepped leg.
+pub const TRUNK: [&str; 15] = [
+    "withers",
+    "t13",
+    "t18",
+    "l3",
+    "tuber_sacrale",
+    "manubrium",
+    "xiphoid",
+    "l_barrel_widest",
+    "r_barrel_widest",
+    "l_last_rib",
+    "r_last_rib",
+    "l_tuber_coxae",
+    "r_tuber_coxae",
+    "l_tuber_ischii",
+    "r_tuber_ischii",
+];
+
+/// Protocol indices of the [`TRUNK`] markers.
+pub fn trunk_indices() -> Vec<usize> {
+    TRUNK.iter().filter_map(|id| index(id)).collect()
+}
+
+/// A hoof counts as planted when its toe is at most this fraction of the body's size
+/// (the canonical markers' spread) above the lowest toe.
+const PLANTED: f64 = 0.04;
+
+/// The ground's normal in `t` (a marker set roughly aligned to the canonical `c`): the
+/// plane of the planted toes (three or four of them), else `None` (two or more hooves
+/// off the ground: the trunk's own up is kept).
+fn ground_normal(c: &[DVec3], t: &[DVec3], size: f64) -> Option<(DVec3, Vec<usize>)> {
+    let toes: Vec<usize> = HOOVES[..4].iter().filter_map(|h| index(h)).collect();
+    // Height above the canonical's toe height (a toe tipped on the ground is still down).
+    let rise: Vec<f64> = toes.iter().map(|&i| t[i].y - c[i].y).collect();
+    let low = rise.iter().copied().fold(f64::INFINITY, f64::min);
+    let planted: Vec<usize> = toes
+        .iter()
+        .zip(&rise)
+        .filter(|(_, r)| **r - low <= PLANTED * size)
+        .map(|(i, _)| *i)
+        .collect();
+    let up = match planted[..] {
+        [a, b, d, e] => (t[a] - t[e]).cross(t[b] - t[d]),
+        [a, b, d] => (t[b] - t[a]).cross(t[d] - t[a]),
+        _ => return None,
+    };
+    let up = up.normalize_or_zero();
+    if up == DVec3::ZERO {
+        return None;
     }
-    let level = DQuat::from_rotation_arc(up, DVec3::Y);
-    let fore = level * ((lf + rf) * 0.5);
-    let hind = level * ((lh + rh) * 0.5);
-    let mut ahead = fore - hind;
-    ahead.y = 0.0;
-    let heading = DQuat::from_rotation_arc(ahead.normalize_or(DVec3::Z), DVec3::Z);
-    let rot = heading * level * rough.rotation;
+    Some((if up.y < 0.0 { -up } else { up }, planted))
+}
+
+/// The rigid motion from the digitizer frame to the world frame, given a complete marker
+/// set and the canonical's markers: oriented on the trunk, levelled on the planted hooves,
+/// the midline at x = 0 and the trunk's centre where the canonical's is.
+pub fn world_frame(canonical: &[DVec3], target: &[DVec3]) -> Option<Similarity> {
+    let trunk = trunk_indices();
+    let pick = |v: &[DVec3], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<_>>();
+    // The trunk's orientation; all markers only if the trunk's are degenerate.
+    let rough = fit(&pick(target, &trunk), &pick(canonical, &trunk), false)
+        .or_else(|| fit(target, canonical, false))?;
+    let t: Vec<DVec3> = target.iter().map(|p| rough.apply(*p)).collect();
+    let scale = fit(&pick(canonical, &trunk), &pick(&t, &trunk), true)
+        .or_else(|| fit(canonical, &t, true))
+        .map_or(1.0, |s| s.scale);
+    let spread = {
+        let c = canonical.iter().sum::<DVec3>() / canonical.len().max(1) as f64;
+        (canonical.iter().map(|p| p.distance_squared(c)).sum::<f64>()
+            / canonical.len().max(1) as f64)
+            .sqrt()
+    };
+    let scaled: Vec<DVec3> = canonical.iter().map(|p| *p * scale).collect();
+    let (level, planted) = match ground_normal(&scaled, &t, spread * scale) {
+        Some((up, planted)) => (DQuat::from_rotation_arc(up, DVec3::Y), planted),
+        None => (DQuat::IDENTITY, Vec::new()),
+    };
+    let rot = level * rough.rotation;
     let aligned: Vec<DVec3> = target.iter().map(|p| rot * *p).collect();
-    // Ground at the hooves' height above the canonical's ground (scaled), midline at x = 0,
-    // and the body's centroid where the canonical's is (scaled).
-    let scale = fit(canonical, &aligned, true).map_or(1.0, |s| s.scale);
+    // Ground at the planted hooves' height above the canonical's ground (scaled; without
+    // planted hooves, at the trunk's height), midline at x = 0, and the trunk's centroid
+    // where the canonical's is (scaled).
     let mean = |v: &[DVec3], idx: &[usize]| {
         idx.iter().map(|&i| v[i]).sum::<DVec3>() / idx.len().max(1) as f64
     };
-    let hoof_idx: Vec<usize> = HOOVES[..4].iter().filter_map(|h| index(h)).collect();
-    let all: Vec<usize> = (0..target.len()).collect();
-    let ground_t = mean(&aligned, &hoof_idx).y;
-    let ground_c = mean(canonical, &hoof_idx).y * scale;
-    let pairs: Vec<(usize, usize)> = crate::protocol::markers()
+    let ground = if planted.is_empty() { &trunk } else { &planted };
+    let ground_t = mean(&aligned, ground).y;
+    let ground_c = mean(canonical, ground).y * scale;
+    let pairs: Vec<(usize, usize)> = TRUNK
         .iter()
-        .enumerate()
-        .filter_map(|(i, m)| {
-            m.id.strip_prefix("l_")
-                .and_then(|r| index(&format!("r_{r}")))
-                .map(|j| (i, j))
+        .filter_map(|id| {
+            let r = id.strip_prefix("l_")?;
+            Some((index(id)?, index(&format!("r_{r}"))?))
         })
         .collect();
     let mid_x = pairs
@@ -139,7 +192,7 @@ pub fn world_frame(canonical: &[DVec3], target: &[DVec3]) -> Option<Similarity> 
         .map(|&(i, j)| (aligned[i].x + aligned[j].x) * 0.5)
         .sum::<f64>()
         / pairs.len().max(1) as f64;
-    let cz = mean(&aligned, &all).z - mean(canonical, &all).z * scale;
+    let cz = mean(&aligned, &trunk).z - mean(canonical, &trunk).z * scale;
     Some(Similarity {
         rotation: rot,
         scale: 1.0,

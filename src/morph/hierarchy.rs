@@ -70,17 +70,27 @@ pub fn rule_markers(model: &Canonical) -> Vec<Option<Vec<usize>>> {
         .collect()
 }
 
-/// The child whose joint is the segment's far end, if any.
+/// The child whose joint is the segment's far end, if any; a segment's only child
+/// continues its line even when its joint is off the tip (the skull on the atlas, whose
+/// occipital joint sits above the atlas' axis).
 fn primary_child(model: &Canonical, i: usize) -> Option<usize> {
     let s = &model.segments[i];
     let tip = s.world_from_segment.transform_point3(s.tip);
     let len = s.tip.length().max(1e-9);
-    model
+    let children: Vec<(usize, f64)> = model
         .segments
         .iter()
         .enumerate()
         .filter(|(_, c)| c.parent == Some(i))
         .map(|(j, c)| (j, c.world_from_segment.translation.distance(tip)))
+        .collect();
+    if let [(only, d)] = children[..]
+        && d < len
+    {
+        return Some(only);
+    }
+    children
+        .into_iter()
         .filter(|(_, d)| *d < 0.05 * len)
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(j, _)| j)
@@ -150,6 +160,8 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         .iter()
         .map(|s| side_marker(s, entry(&model.morph.tips, s)?))
         .collect();
+    // The turn of each chain link, interpolated along its chain.
+    let mut link_turn: Vec<Option<DQuat>> = vec![None; n];
     // 2. Chains between a ruled ancestor and a ruled descendant (§3.2).
     for d in 0..n {
         if joint[d].is_none() || rules[d].is_none() {
@@ -183,23 +195,38 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         let (Some(q0), Some(qn)) = (joint[a], joint[d]) else {
             continue;
         };
-        let rot = DQuat::from_rotation_arc(
-            (pn - p0).normalize_or(DVec3::Z),
-            (qn - q0).normalize_or(DVec3::Z),
-        );
-        // The canonical chain at the animal's size, rotated onto the measured end-to-end
-        // segment; what is left of the end's translation is spread along the chain.
-        let placed: Vec<DVec3> = path
-            .iter()
-            .map(|&k| q0 + rot * ((joint_c[k] - p0) * overall))
-            .collect();
-        let residual = qn - placed[placed.len() - 1];
         let mut arc = vec![0.0];
         for w in path.windows(2) {
             let l = arc[arc.len() - 1] + joint_c[w[0]].distance(joint_c[w[1]]);
             arc.push(l);
         }
         let total = arc[arc.len() - 1].max(1e-9);
+        // The chain bends along its length: each link turns by the rotation of its end
+        // segments' markers, interpolated along the arc (a head turned at the poll turns
+        // the neck's top links most, a lowered neck its base), at the animal's size.
+        let (ra, rd) = match (rule_fit[a], rule_fit[d]) {
+            (Some(fa), Some(fd)) => (fa.rotation, fd.rotation),
+            _ => (DQuat::IDENTITY, DQuat::IDENTITY),
+        };
+        let mut bent = vec![q0];
+        for (k, w) in path.windows(2).enumerate() {
+            let f = 0.5 * (arc[k] + arc[k + 1]) / total;
+            let link = ra.slerp(rd, f) * ((joint_c[w[1]] - joint_c[w[0]]) * overall);
+            bent.push(bent[k] + link);
+        }
+        // Rotated onto the measured end-to-end segment; what is left of the end's
+        // translation is spread along the chain.
+        let end = bent[bent.len() - 1];
+        let rot = DQuat::from_rotation_arc(
+            (end - q0).normalize_or((pn - p0).normalize_or(DVec3::Z)),
+            (qn - q0).normalize_or(DVec3::Z),
+        );
+        let placed: Vec<DVec3> = bent.iter().map(|p| q0 + rot * (*p - q0)).collect();
+        for (k, &seg) in path.iter().enumerate().skip(1).take(path.len() - 2) {
+            let f = 0.5 * (arc[k] + arc[k + 1]) / total;
+            link_turn[seg] = Some(rot * ra.slerp(rd, f));
+        }
+        let residual = qn - placed[placed.len() - 1];
         for (k, &seg) in path.iter().enumerate().skip(1).take(path.len() - 2) {
             joint[seg] = Some(placed[k] + residual * (arc[k] / total));
         }
@@ -228,17 +255,32 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         let aim = primary[i]
             .and_then(|c| joint[c].map(|jc| (joint_c[c], jc)))
             .or_else(|| tips[i].map(|k| (canonical[k], target[k])));
+        // Where the segment's own markers give its turn (the skull's, a limb joint's), that
+        // turn is the start: it carries the roll about the segment's long axis, which
+        // aiming alone cannot see.
+        // A chain link starts from its interpolated turn. Limb segments keep their
+        // parent's: their few lateral markers give a noisy roll, and they flex in the
+        // plane that aiming sees.
+        let base = match (rule_fit[i], link_turn[i]) {
+            (_, Some(t)) => t,
+            (Some(f), None)
+                if aim.is_some() && seg.parent.is_some() && seg.side == Side::Midline =>
+            {
+                f.rotation
+            }
+            _ => parent_delta,
+        };
         let (d, stretch) = match aim {
             Some((cc, jc)) => {
                 let dc = cc - joint_c[i];
                 let dt = jc - j;
                 let turn = DQuat::from_rotation_arc(
-                    (parent_delta * dc).normalize_or(DVec3::Z),
+                    (base * dc).normalize_or(DVec3::Z),
                     dt.normalize_or(DVec3::Z),
                 );
                 let stretch =
                     (dt.length() / dc.length().max(1e-9)).clamp(0.3 * overall, 3.0 * overall);
-                (turn * parent_delta, stretch)
+                (turn * base, stretch)
             }
             None => match rule_fit[i] {
                 // Nothing to aim at: the rule's markers give the turn, and their affine fit

@@ -1,0 +1,112 @@
+//! The posture table of docs/morph.md: every named posture and 20 random ones, each on a
+//! synthetic target whose skin is built anew from its posed components, morphed from its
+//! 89 markers (1 mm noise) and compared with its truth: marker r.m.s., joint angle error,
+//! skin distance both ways, skin quality and flags.
+//!
+//! `cargo run --release --example posture [-- --random N] [-- --preset P]`
+
+use canter::morph::skin::{SkinOptions, SkinRbf};
+use canter::morph::skin_quality::skin_quality;
+use canter::synth::posture::{NAMES, Posture};
+use canter::synth::{Preset, Rng, SkinSource, SynthOptions, synth_posed};
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let randoms: u64 = value("--random").map_or(Ok(20), |v| v.parse())?;
+    let only = value("--only");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let canonical = canter::glb::read(&std::fs::read(format!("{root}/canonical/horse.glb"))?)?;
+    let spec = canter::spec::Spec::load(std::path::Path::new(&format!("{root}/canonical/horse")))?;
+    let resolved = spec.resolve()?;
+    let source = SkinSource::new(&resolved, &spec.creature.skin);
+    let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical))?;
+    let presets = [Preset::Riding, Preset::Pony, Preset::Draft, Preset::Random];
+    let mut cases: Vec<(String, Posture, Preset, u64)> = NAMES
+        .iter()
+        .chain(["walk:0.1", "walk:0.35", "walk:0.6", "walk:0.85", "standing"].iter())
+        .enumerate()
+        .map(|(k, n)| {
+            let p = Posture::named(n, &canonical).map_err(anyhow::Error::msg)?;
+            Ok((n.to_string(), p, presets[k % presets.len()], 1 + k as u64))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    for k in 0..randoms {
+        let mut rng = Rng::new(1000 + k);
+        cases.push((
+            format!("random {k}"),
+            Posture::random(&mut rng),
+            Preset::Random,
+            100 + k,
+        ));
+    }
+    println!(
+        "| posture | preset | marker r.m.s. % | joint angle max ° (segment) | skin mean % | skin p99 % | torn | new folds | max edge ratio | flagged |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for (name, posture, preset, seed) in cases {
+        if only.as_ref().is_some_and(|o| !name.starts_with(o.as_str())) {
+            continue;
+        }
+        let o = SynthOptions {
+            preset,
+            seed,
+            noise: 1e-3,
+            scale: 1.0,
+        };
+        let s = synth_posed(&canonical, source, &o, &posture).map_err(anyhow::Error::msg)?;
+        let pts: Vec<_> = s.markers.iter().map(|p| Some(*p)).collect();
+        let run = canter::report::morph_input(
+            &canonical,
+            &rbf,
+            &canter::report::Input::Markers(pts),
+            &name,
+            0.0,
+        )?;
+        let truth = canter::report::compare_to_truth(&run.morph.model, &s.truth, &canonical);
+        if args.iter().any(|a| a == "--debug") {
+            let got = canter::morph::posture::joint_angles(&run.morph.model, &canonical);
+            let want = canter::morph::posture::joint_angles(&s.truth, &canonical);
+            let err = canter::morph::posture::turn_errors(&run.morph.model, &s.truth, &canonical);
+            for ((g, w), e) in got.iter().zip(&want).zip(&err) {
+                if *e > 3.0 {
+                    println!(
+                        "  {:14} err {:5.1}  got f{:6.1} y{:6.1} r{:6.1}  true f{:6.1} y{:6.1} r{:6.1}",
+                        g.segment,
+                        e,
+                        g.flex_deg,
+                        g.yaw_deg,
+                        g.roll_deg,
+                        w.flex_deg,
+                        w.yaw_deg,
+                        w.roll_deg
+                    );
+                }
+            }
+            for r in run.report.markers.iter().filter(|r| r.residual_m > 0.02) {
+                println!("  marker {:24} {:.1} cm", r.id, r.residual_m * 100.0);
+            }
+        }
+        let q = skin_quality(&canonical.skin.mesh, &run.morph.model.skin.mesh.positions);
+        let (angle, dist) = truth.as_ref().map_or((None, None), |t| {
+            (t.joint_angle_deg.clone(), t.skin_distance_pct)
+        });
+        println!(
+            "| {name} | {preset:?} | {:.2} | {} | {} | {} | {} | {} | {:.2} | {} |",
+            run.report.rms_marker_error_pct,
+            angle.map_or("-".into(), |a| format!("{:.1} ({})", a.worst.1, a.worst.0)),
+            dist.map_or("-".into(), |d| format!("{:.2}", d.mean)),
+            dist.map_or("-".into(), |d| format!("{:.2}", d.p99)),
+            q.torn_edges,
+            q.new_folds,
+            q.max_edge_ratio,
+            run.report.flagged.join(" ")
+        );
+    }
+    Ok(())
+}
