@@ -88,6 +88,15 @@ fn main() -> anyhow::Result<()> {
                     );
                 }
             }
+            let comp = canter::morph::from_markers(
+                &canonical,
+                &s.markers.iter().map(|p| Some(*p)).collect::<Vec<_>>(),
+            )?;
+            println!(
+                "  components' markers r.m.s. {:.2} % (the skin's {:.2} %)",
+                100.0 * comp.marker_rms() / s.truth.body_length(),
+                run.report.rms_marker_error_pct
+            );
             for r in run.report.markers.iter().filter(|r| r.residual_m > 0.02) {
                 println!("  marker {:24} {:.1} cm", r.id, r.residual_m * 100.0);
             }

@@ -536,6 +536,9 @@ pub struct Timings {
     pub skin: f64,
     /// This report: residuals, leave-one-out morphs, re-measurement.
     pub report: f64,
+    /// The rest state (§7): the horse stood as the canonical stands, skin included.
+    #[serde(default)]
+    pub rest: f64,
     /// Everything, reading and writing included.
     pub total: f64,
 }
@@ -566,7 +569,8 @@ pub struct TruthComparison {
     /// or when the truth's skin has its own topology (a posed target).
     pub skin_rms_pct: Option<f64>,
     /// The skin against the truth's skin by surface distance both ways, % of the true
-    /// body length (mean, 99th percentile, max); null without skin.
+    /// body length (mean, 99th percentile, max), the tail left out (no marker says where
+    /// it hangs); null without skin or with the same topology.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skin_distance_pct: Option<crate::geometry::distance::SurfaceDistance>,
     /// Joint turns against the truth's, degrees, over the segments with markers of their
@@ -698,8 +702,8 @@ impl MorphReport {
         let t = &self.timings_ms;
         let _ = writeln!(
             s,
-            "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, total {:.0} ms",
-            t.components, t.skin, t.report, t.total
+            "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, rest state {:.1} ms, total {:.0} ms",
+            t.components, t.skin, t.report, t.rest, t.total
         );
         let q = &self.skin_quality;
         let _ = writeln!(
@@ -952,10 +956,19 @@ pub fn compare_to_truth(
         })
         .flatten();
     let skin_distance_pct = (!sa.is_empty() && !sb.is_empty() && !same_topology).then(|| {
-        let d =
-            crate::geometry::distance::surface_distance(&got.skin.mesh, &truth.skin.mesh, &|p| {
-                f.apply(p)
-            });
+        // The tail hangs where no marker says (the tail base is the last one on it): its
+        // skin is left out both ways.
+        let tail = canonical.zones.iter().position(|z| z.name == "tail");
+        fn not_in(zone: &[u16], tail: Option<usize>, i: usize) -> bool {
+            tail.is_none_or(|t| zone.get(i).is_none_or(|z| *z as usize != t))
+        }
+        let d = crate::geometry::distance::surface_distance_of(
+            &got.skin.mesh,
+            &truth.skin.mesh,
+            &|p| f.apply(p),
+            &|i| not_in(&got.skin.zone, tail, i),
+            &|i| not_in(&truth.skin.zone, tail, i),
+        );
         let pct = |x: f64| 100.0 * x / bl;
         crate::geometry::distance::SurfaceDistance {
             mean: pct(d.mean),

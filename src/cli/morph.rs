@@ -177,9 +177,14 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     if let Some(t) = &a.truth {
         report.truth = report::compare_to_truth(&m.model, &paths::load_model(t)?, &canonical);
     }
+    let t = std::time::Instant::now();
+    let rest = crate::morph::rest::rest_state(&canonical, &rbf, &m)
+        .context("cannot stand the morphed horse in the canonical's posture")?;
+    report.timings_ms.rest = t.elapsed().as_secs_f64() * 1e3;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     paths::write_atomic(&a.out.join("morphed.glb"), &crate::glb::write(&m.model)?)?;
+    paths::write_atomic(&a.out.join("rest.glb"), &crate::glb::write(&rest)?)?;
     report.timings_ms.total = started.elapsed().as_secs_f64() * 1e3;
     let json = serde_json::to_string_pretty(&report)?;
     paths::write_atomic(&a.out.join("report.json"), json.as_bytes())?;
@@ -205,7 +210,7 @@ pub fn print_summary(r: &MorphReport, dir: &Path, out: &mut dyn Write) -> anyhow
     }
     writeln!(
         out,
-        "wrote {}, report.json and report.txt (canter report {} for the table)",
+        "wrote {} (as measured), rest.glb (standing as the canonical stands), report.json and report.txt (canter report {} for the table)",
         dir.join("morphed.glb").display(),
         dir.display()
     )?;

@@ -33,12 +33,32 @@ pub fn surface_distance(
     b: &TriMesh,
     map: &(dyn Fn(DVec3) -> DVec3 + Sync),
 ) -> SurfaceDistance {
+    surface_distance_of(a, b, map, &|_| true, &|_| true)
+}
+
+/// [`surface_distance`] over the vertices of `a` and of `b` that `keep_a` and `keep_b`
+/// keep (by index), each to the whole of the other surface.
+pub fn surface_distance_of(
+    a: &TriMesh,
+    b: &TriMesh,
+    map: &(dyn Fn(DVec3) -> DVec3 + Sync),
+    keep_a: &(dyn Fn(usize) -> bool + Sync),
+    keep_b: &(dyn Fn(usize) -> bool + Sync),
+) -> SurfaceDistance {
     let moved = TriMesh::new(
         a.positions.par_iter().map(|p| map(*p)).collect(),
         a.triangles.clone(),
     );
-    let mut d = to_surface(&moved.positions, &Bvh::new(b));
-    d.extend(to_surface(&b.positions, &Bvh::new(&moved)));
+    let pick = |m: &TriMesh, keep: &(dyn Fn(usize) -> bool + Sync)| -> Vec<DVec3> {
+        m.positions
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| keep(*i))
+            .map(|(_, p)| *p)
+            .collect()
+    };
+    let mut d = to_surface(&pick(&moved, keep_a), &Bvh::new(b));
+    d.extend(to_surface(&pick(b, keep_b), &Bvh::new(&moved)));
     d.retain(|x| x.is_finite());
     if d.is_empty() {
         return SurfaceDistance::default();

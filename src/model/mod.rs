@@ -275,6 +275,41 @@ impl Canonical {
             .collect()
     }
 
+    /// Moves the segments to `world` (one transform per segment, parents first) and every
+    /// marker with its anchor: bones, muscles and tissue ride on their segments, so the
+    /// model then stands in that pose. The skin is left as it is.
+    pub fn set_frames(&mut self, world: &[DAffine3]) {
+        for (i, s) in self.segments.iter_mut().enumerate() {
+            let Some(w) = world.get(i) else { continue };
+            s.world_from_segment = *w;
+            s.parent_from_segment = match s.parent.and_then(|p| world.get(p)) {
+                Some(p) => p.inverse() * *w,
+                None => *w,
+            };
+        }
+        let world = self.rest_transforms();
+        let shapes = self.muscle_shapes(&world);
+        for k in &mut self.markers {
+            k.position = k.anchor.position(&world, &shapes, &self.tissues);
+        }
+    }
+
+    /// The lowest point of the hoof bones (segments ending in `_p3`) with the segments at
+    /// `world`: the height of the ground the model stands on.
+    pub fn lowest_hoof(&self, world: &[DAffine3]) -> f64 {
+        self.bones
+            .iter()
+            .filter(|b| b.name.ends_with("_p3"))
+            .flat_map(|b| {
+                b.mesh.positions.iter().map(|p| {
+                    world
+                        .get(b.segment)
+                        .map_or(f64::INFINITY, |w| w.transform_point3(*p).y)
+                })
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Every muscle's shape with the segments at `world` (one transform per segment):
     /// re-shaped from its attachments, volume kept.
     pub fn muscle_shapes(&self, world: &[DAffine3]) -> Vec<MuscleShape> {

@@ -10,6 +10,8 @@ pub use rules::{MorphRules, ScaleRule};
 pub mod align;
 pub mod components;
 pub mod hierarchy;
+pub mod limbs;
+pub mod rest;
 pub mod skin;
 pub mod skin_quality;
 pub mod tape;
@@ -116,7 +118,8 @@ pub fn from_markers(
     let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
     let world = align::world_frame(&canon, &full).ok_or(MorphError::Degenerate)?;
     let aligned: Vec<DVec3> = full.iter().map(|p| world.apply(*p)).collect();
-    let mut m = place_components(canonical, &canon, aligned)?;
+    let measured: Vec<bool> = target.iter().map(Option::is_some).collect();
+    let mut m = place_components(canonical, &canon, aligned, &measured)?;
     m.world_from_input = world;
     m.estimated = estimated;
     Ok(m)
@@ -134,7 +137,8 @@ pub fn from_aligned(
         return Err(MorphError::Degenerate);
     }
     let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
-    let mut m = place_components(canonical, &canon, full)?;
+    let measured: Vec<bool> = target.iter().map(Option::is_some).collect();
+    let mut m = place_components(canonical, &canon, full, &measured)?;
     m.estimated = estimated;
     Ok(m)
 }
@@ -153,11 +157,13 @@ pub fn morph_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph) -> Result<(), ski
     Ok(())
 }
 
-/// The component morph on a complete marker set already in the world frame.
+/// The component morph on a complete marker set already in the world frame; the limbs
+/// are then turned to fit the `measured` markers ([`limbs::fit_limbs`]).
 fn place_components(
     canonical: &Canonical,
     canon: &[DVec3],
     aligned: Vec<DVec3>,
+    measured: &[bool],
 ) -> Result<ComponentMorph, MorphError> {
     let placement = hierarchy::place(canonical, canon, &aligned);
     let dist = |pair: &[String; 2], pts: &[DVec3]| {
@@ -167,7 +173,8 @@ fn place_components(
     let scales = components::rule_scales(canonical, placement.overall, &|pair| {
         Some((dist(pair, &aligned)?, dist(pair, canon)?))
     });
-    let model = components::morphed_model(canonical, &placement, &scales);
+    let mut model = components::morphed_model(canonical, &placement, &scales);
+    limbs::fit_limbs(&mut model, canonical, &aligned, measured);
     Ok(ComponentMorph {
         model,
         world_from_input: fit::Similarity::IDENTITY,
@@ -193,7 +200,7 @@ pub fn from_tape(
     // The estimated markers are already in the world frame (heights are heights above the
     // ground): no alignment, which would move them by the hooves' fit.
     let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
-    let mut m = place_components(canonical, &canon, markers)?;
+    let mut m = place_components(canonical, &canon, markers, &[])?;
     m.estimated = crate::protocol::markers()
         .iter()
         .map(|k| k.id.clone())

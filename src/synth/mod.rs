@@ -270,14 +270,18 @@ pub fn synth_posed(
     }
     let cell = skin.cell;
     Ok(synth_with(canonical, o, &|truth, prop| {
-        posed::posed_truth(
-            &truth,
-            skin.resolved,
-            skin.params,
-            prop,
-            posture,
-            cell * prop.size.clamp(0.1, 2.0),
-        )
+        // The skin's thickness and blend radii are lengths of the body: they scale with it,
+        // as the warped canonical's skin does.
+        let k = prop.size.clamp(0.1, 2.0);
+        let mut params = skin.params.clone();
+        params.blend *= k;
+        params.bone_inflate *= k;
+        params.muscle_inflate *= k;
+        params.tissue_inflate *= k;
+        for b in params.zone_blend.values_mut() {
+            *b *= k;
+        }
+        posed::posed_truth(&truth, skin.resolved, &params, prop, posture, cell * k)
     }))
 }
 

@@ -31,6 +31,7 @@ fn posed_resolved(
     for (i, s) in out.segments.iter_mut().enumerate() {
         let Some(b) = s.bone.as_mut() else { continue };
         let t = turn[i];
+        b.inflate = b.inflate.map(|x| x * prop.size);
         for tube in &mut b.tubes {
             let mid = tube.sections[tube.sections.len() / 2].center;
             tube.side = (t.matrix3 * (prop.jacobian(mid) * tube.side)).normalize_or(tube.side);
@@ -59,21 +60,6 @@ fn posed_resolved(
     out
 }
 
-/// The lowest point of the hoof bones of `model` with its segments at `world`.
-fn lowest_hoof(model: &Canonical, world: &[DAffine3]) -> f64 {
-    model
-        .bones
-        .iter()
-        .filter(|b| b.name.ends_with("_p3"))
-        .flat_map(|b| {
-            b.mesh
-                .positions
-                .iter()
-                .map(|p| world[b.segment].transform_point3(*p).y)
-        })
-        .fold(f64::INFINITY, f64::min)
-}
-
 /// The nearest vertex of `mesh` to `p`.
 fn nearest(mesh: &TriMesh, bvh: &Bvh, p: DVec3) -> u32 {
     crate::canonical::nearest_vertex(mesh, bvh, p)
@@ -92,7 +78,7 @@ pub fn posed_truth(
 ) -> Canonical {
     let mut pose = posture.pose(truth);
     let rest = truth.rest_transforms();
-    let lift = lowest_hoof(truth, &pose.world(truth)) - lowest_hoof(truth, &rest);
+    let lift = truth.lowest_hoof(&pose.world(truth)) - truth.lowest_hoof(&rest);
     if lift.is_finite() {
         pose.body = DAffine3::from_translation(DVec3::new(0.0, -lift, 0.0)) * pose.body;
     }
@@ -103,13 +89,7 @@ pub fn posed_truth(
     let bvh = Bvh::new(&mesh);
 
     let mut out = truth.clone();
-    for (i, s) in out.segments.iter_mut().enumerate() {
-        s.world_from_segment = world[i];
-        s.parent_from_segment = match s.parent {
-            Some(p) => world[p].inverse() * world[i],
-            None => world[i],
-        };
-    }
+    out.set_frames(&world);
     // Each new vertex takes the zone of the nearest posed feature point.
     let feature_at: Vec<DVec3> = truth
         .features

@@ -1,0 +1,351 @@
+//! The limbs' and the neck's posture from their markers (§3.2, §7): after the hierarchy is
+//! placed, each limb (scapula or femur down to the hoof) and the neck (C7 to the head) is
+//! turned joint by joint, its conformation kept, until its measured markers fit. A limb joint's rule mixes markers of the segments
+//! on both sides of it (the fetlock's uses the splint head and the toe), so on a leg swung
+//! forward or a hock flexed its similarity fit averages two turns; a least-squares fit of
+//! every joint's turn to every marker of the limb does not.
+//!
+//! Damped Gauss-Newton (Levenberg-Marquardt) on a rotation vector per segment relative to
+//! the canonical's joint angle. The shoulder, the hip and the scapula on the thorax turn
+//! freely; the joints below are hinges (elbow, carpus, fetlock, pastern, coffin; stifle,
+//! hock): they flex freely about their axis, while a turn off it is held near the
+//! canonical's, so the few markers of a short segment cannot twist it.
+
+use crate::model::{Anchor, Canonical};
+use glam::{DAffine3, DQuat, DVec3};
+
+/// The roots of the limbs, and of the neck (C7 down to the skull): each is the root and
+/// everything below it.
+const ROOTS: [&str; 5] = ["l_scapula", "r_scapula", "l_femur", "r_femur", "c7"];
+
+/// Weight of the prior on a free turn (toward the canonical's angle) and on a hinge's
+/// flexion (toward the placed hierarchy's), metres of marker residual per radian.
+const PRIOR: f64 = 0.01;
+
+/// Weight of the prior on a hinge's turn off its axis (1° costs as much as 3.5 mm).
+const HINGE: f64 = 0.2;
+
+/// The limb segments whose joint turns freely.
+const FREE: [&str; 6] = [
+    "l_scapula",
+    "r_scapula",
+    "l_humerus",
+    "r_humerus",
+    "l_femur",
+    "r_femur",
+];
+
+/// Gauss-Newton steps; the fit converges in three to six.
+const STEPS: usize = 12;
+
+/// One limb's fit problem: its segments (parents first), and each measured marker on it
+/// as (segment, position in that segment's frame, target).
+struct Limb {
+    segments: Vec<usize>,
+    markers: Vec<(usize, DVec3, DVec3)>,
+    /// Per segment: the canonical's rotation relative to the parent, and the prior's
+    /// weights along the segment's frame axes.
+    rest: Vec<(DQuat, DVec3)>,
+    /// Where the prior holds each turn component: the canonical's angle (0) or the placed
+    /// hierarchy's.
+    anchor: Vec<f64>,
+}
+
+/// The segment that carries marker anchor `a` rigidly: its bone's segment, the segment of
+/// a muscle's attachment nearest the point `p`, or a tissue's segment.
+fn carrier(model: &Canonical, a: &Anchor, p: DVec3) -> Option<usize> {
+    match *a {
+        Anchor::Bone { segment, .. } => Some(segment),
+        Anchor::Tissue { tissue, .. } => model.tissues.get(tissue).map(|t| t.segment),
+        Anchor::Muscle { muscle, .. } => model.muscles.get(muscle).and_then(|m| {
+            m.attachments
+                .iter()
+                .map(|at| {
+                    let w = model.segments[at.segment].world_from_segment;
+                    (at.segment, w.transform_point3(at.local).distance(p))
+                })
+                .min_by(|x, y| x.1.total_cmp(&y.1))
+                .map(|(s, _)| s)
+        }),
+    }
+}
+
+/// World frames of the limb's segments with turns `theta` (a rotation vector per
+/// segment, in its own frame, on top of the model's rest frames).
+fn frames(model: &Canonical, limb: &Limb, theta: &[f64], out: &mut [DAffine3]) {
+    for (k, &s) in limb.segments.iter().enumerate() {
+        let seg = &model.segments[s];
+        let v = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]);
+        let relative = limb.rest[k].0 * DQuat::from_scaled_axis(v);
+        let parent = match seg.parent {
+            Some(p) => out[p],
+            None => DAffine3::IDENTITY,
+        };
+        out[s] = parent
+            * DAffine3::from_rotation_translation(relative, seg.parent_from_segment.translation);
+    }
+}
+
+fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine3]) -> Vec<f64> {
+    frames(model, limb, theta, world);
+    let mut r = Vec::with_capacity(limb.markers.len() * 3 + theta.len());
+    for &(s, local, target) in &limb.markers {
+        let d = world[s].transform_point3(local) - target;
+        r.extend([d.x, d.y, d.z]);
+    }
+    for (k, (_, w)) in limb.rest.iter().enumerate() {
+        let d = |a: usize| theta[3 * k + a] - limb.anchor[3 * k + a];
+        r.extend([d(0) * w.x, d(1) * w.y, d(2) * w.z]);
+    }
+    r
+}
+
+/// Solves (JᵀJ + μ·diag) δ = −Jᵀr.
+fn step(j: &[Vec<f64>], r: &[f64], mu: f64) -> Option<Vec<f64>> {
+    let n = j.len();
+    let m = r.len();
+    let mut a = nalgebra::DMatrix::<f64>::zeros(n, n);
+    let mut b = nalgebra::DVector::<f64>::zeros(n);
+    for p in 0..n {
+        for q in p..n {
+            let v: f64 = (0..m).map(|k| j[p][k] * j[q][k]).sum();
+            a[(p, q)] = v;
+            a[(q, p)] = v;
+        }
+        b[p] = -(0..m).map(|k| j[p][k] * r[k]).sum::<f64>();
+    }
+    for p in 0..n {
+        a[(p, p)] += mu * (a[(p, p)] + 1e-12);
+    }
+    let x = a.cholesky()?.solve(&b);
+    Some(x.iter().copied().collect())
+}
+
+/// Fits one limb from the turns `theta` (the placed hierarchy's); returns the turns.
+fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
+    let n = limb.segments.len() * 3;
+    let mut world = model.rest_transforms();
+    let cost = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let mut r = residuals(model, limb, &theta, &mut world);
+    let mut c = cost(&r);
+    let mut mu = 1e-3;
+    for _ in 0..STEPS {
+        let h = 1e-6;
+        let jac: Vec<Vec<f64>> = (0..n)
+            .map(|p| {
+                let mut t = theta.clone();
+                t[p] += h;
+                let rp = residuals(model, limb, &t, &mut world);
+                rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect()
+            })
+            .collect();
+        let mut improved = false;
+        for _ in 0..6 {
+            let Some(d) = step(&jac, &r, mu) else { break };
+            let t: Vec<f64> = theta.iter().zip(&d).map(|(a, b)| a + b).collect();
+            let rt = residuals(model, limb, &t, &mut world);
+            let ct = cost(&rt);
+            if ct < c {
+                theta = t;
+                r = rt;
+                improved = c - ct > 1e-12 * c.max(1e-30);
+                c = ct;
+                mu = (mu * 0.3).max(1e-9);
+                break;
+            }
+            mu *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    theta
+}
+
+/// Turns every limb of `model` (a placed, morphed model) to fit the `target` markers
+/// (world frame, protocol order) that are `measured`, keeping every segment's length and
+/// shape; the segments below a limb follow it, and the model's marker positions are
+/// re-evaluated. A limb with fewer than three measured markers is left as placed.
+pub fn fit_limbs(
+    model: &mut Canonical,
+    canonical: &Canonical,
+    target: &[DVec3],
+    measured: &[bool],
+) {
+    let n = model.segments.len();
+    if canonical.segments.len() != n {
+        return;
+    }
+    let rot =
+        |m: &Canonical, i: usize| DQuat::from_mat3(&m.segments[i].parent_from_segment.matrix3);
+    let mut relative: Vec<Option<DQuat>> = vec![None; n];
+    for root in ROOTS {
+        let Some(r) = model.segment(root) else {
+            continue;
+        };
+        let mut inside = vec![false; n];
+        inside[r] = true;
+        let mut segments = vec![r];
+        for i in r + 1..n {
+            if let Some(p) = model.segments[i].parent
+                && inside[p]
+            {
+                inside[i] = true;
+                segments.push(i);
+            }
+        }
+        let markers: Vec<(usize, DVec3, DVec3)> = model
+            .markers
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| measured.get(*i).copied().unwrap_or(false))
+            .filter_map(|(i, m)| {
+                let s = carrier(model, &m.anchor, m.position)?;
+                let t = target.get(i)?;
+                inside[s].then(|| {
+                    let local = model.segments[s]
+                        .world_from_segment
+                        .inverse()
+                        .transform_point3(m.position);
+                    (s, local, *t)
+                })
+            })
+            .collect();
+        if markers.len() < 3 {
+            continue;
+        }
+        // Each joint's turn from the canonical's angle, in the segment's frame; the prior's
+        // weights: free joints weakly everywhere, hinges off their flexion axis.
+        let rest: Vec<(DQuat, DVec3)> = segments
+            .iter()
+            .map(|&s| {
+                let c = rot(canonical, s);
+                let free = FREE.contains(&model.segments[s].name.as_str());
+                let axis = canonical.segments[s].axis.normalize_or(DVec3::X);
+                let w = if free {
+                    DVec3::splat(PRIOR)
+                } else {
+                    // Weights along the frame axes for a hinge about `axis` (a frame's
+                    // flexion axis is its local x).
+                    DVec3::new(
+                        PRIOR * axis.x.abs() + HINGE * (1.0 - axis.x.abs()),
+                        PRIOR * axis.y.abs() + HINGE * (1.0 - axis.y.abs()),
+                        PRIOR * axis.z.abs() + HINGE * (1.0 - axis.z.abs()),
+                    )
+                };
+                (c, w)
+            })
+            .collect();
+        let theta: Vec<f64> = segments
+            .iter()
+            .zip(&rest)
+            .flat_map(|(&s, (c, _))| {
+                let v = (c.inverse() * rot(model, s)).normalize().to_scaled_axis();
+                [v.x, v.y, v.z]
+            })
+            .collect();
+        // The neck's links and the head keep the placed bend as their prior (the chain
+        // was bent by its end markers); a limb's free joints the canonical's angle; a
+        // hinge its placed flexion and the canonical's angle off its axis.
+        let neck = root == "c7";
+        let anchor: Vec<f64> = segments
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &s)| {
+                let free = FREE.contains(&model.segments[s].name.as_str());
+                let t = |a: usize| theta[3 * k + a];
+                if neck {
+                    [t(0), t(1), t(2)]
+                } else if free {
+                    [0.0, 0.0, 0.0]
+                } else {
+                    [t(0), 0.0, 0.0]
+                }
+            })
+            .collect();
+        let rest: Vec<(DQuat, DVec3)> = if neck {
+            rest.into_iter()
+                .map(|(c, _)| (c, DVec3::splat(PRIOR)))
+                .collect()
+        } else {
+            rest
+        };
+        let limb = Limb {
+            segments,
+            markers,
+            rest,
+            anchor,
+        };
+        let theta = fit(model, &limb, theta);
+        for (k, &s) in limb.segments.iter().enumerate() {
+            let v = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]);
+            relative[s] = Some(limb.rest[k].0 * DQuat::from_scaled_axis(v));
+        }
+    }
+    if relative.iter().all(Option::is_none) {
+        return;
+    }
+    // The turned frames, parents first, everything else following its parent.
+    let mut world: Vec<DAffine3> = Vec::with_capacity(n);
+    for (i, s) in model.segments.iter().enumerate() {
+        let local = match relative[i] {
+            Some(q) => DAffine3::from_rotation_translation(q, s.parent_from_segment.translation),
+            None => s.parent_from_segment,
+        };
+        let w = match s.parent {
+            Some(p) => world[p] * local,
+            None => local,
+        };
+        world.push(w);
+    }
+    model.set_frames(&world);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anim::pose::{Pose, baked};
+    use crate::morph::posture::{angle_deg, joint_turns};
+
+    #[test]
+    fn a_flexed_knee_and_hock_are_found_from_the_markers() {
+        let c = crate::glb::test_canonical();
+        let mut pose = Pose::rest(c);
+        pose.flex(c, c.segment("l_carpus").unwrap(), -0.6);
+        pose.flex(c, c.segment("r_tarsus").unwrap(), -0.4);
+        pose.flex(c, c.segment("r_humerus").unwrap(), 0.3);
+        let turned = baked(c, &pose.world(c), c.skin.mesh.positions.clone());
+        let shapes = turned.muscle_shapes(&turned.rest_transforms());
+        let target: Vec<DVec3> = turned
+            .markers
+            .iter()
+            .map(|m| {
+                m.anchor
+                    .position(&turned.rest_transforms(), &shapes, &turned.tissues)
+            })
+            .collect();
+        let mut model = c.clone();
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
+        let (got, want) = (joint_turns(&model, c), joint_turns(&turned, c));
+        for name in [
+            "l_carpus",
+            "r_tarsus",
+            "r_humerus",
+            "l_humerus",
+            "r_fore_p1",
+        ] {
+            let i = c.segment(name).unwrap();
+            let e = angle_deg(got[i].inverse() * want[i]);
+            assert!(e < 2.0, "{name}: {e:.2}° off");
+        }
+        let rms = (model
+            .markers
+            .iter()
+            .zip(&target)
+            .map(|(m, t)| m.position.distance_squared(*t))
+            .sum::<f64>()
+            / target.len() as f64)
+            .sqrt();
+        assert!(rms < 2e-3, "markers {rms} m r.m.s. after the fit");
+    }
+}
