@@ -125,7 +125,10 @@ impl SkinWeights {
                 Ok(ZoneWeights {
                     vertices: z.vertices.clone(),
                     columns,
-                    w: Mat::<f32>::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f32),
+                    // Each row carries its vertex's share of this zone (seam blending).
+                    w: Mat::<f32>::from_fn(m.nrows(), m.ncols(), |i, j| {
+                        (m[(i, j)] * z.shares.get(i).copied().unwrap_or(1.0)) as f32
+                    }),
                 })
             })
             .collect::<Result<Vec<_>, SkinError>>()?;
@@ -216,10 +219,14 @@ impl SkinWeights {
                 r
             })
             .collect();
+        // A vertex near a seam takes a share of two zones' rows: start from rest and add.
+        for (o, p) in out.iter_mut().zip(&self.rest) {
+            *o = *p;
+        }
         for (z, r) in self.zones.iter().zip(&parts) {
             for (i, &v) in z.vertices.iter().enumerate() {
-                if let (Some(o), Some(p)) = (out.get_mut(v as usize), self.rest.get(v as usize)) {
-                    *o = *p + DVec3::new(r[(i, 0)] as f64, r[(i, 1)] as f64, r[(i, 2)] as f64);
+                if let Some(o) = out.get_mut(v as usize) {
+                    *o += DVec3::new(r[(i, 0)] as f64, r[(i, 1)] as f64, r[(i, 2)] as f64);
                 }
             }
         }

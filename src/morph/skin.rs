@@ -24,6 +24,79 @@ pub struct SkinOptions {
     pub include_markers: bool,
 }
 
+/// Half-width of the band over which two zones' interpolants are blended across their
+/// seam, as a fraction of body length: one interpolant per zone (§4) agrees with its
+/// neighbour's only at the shared feature points, and a turned head or a swung leg pulls
+/// them apart into a torn seam; blended over a band, the skin is continuous.
+pub const SEAM_BAND: f64 = 0.04;
+
+/// Each vertex's zone shares: its own zone, and within `band` (metres, along the skin) of
+/// a seam the zone across it, weighted by a smoothstep of the distance (½ each on the
+/// seam). Distances are along mesh edges from the seam's midpoints.
+pub fn seam_shares(skin: &SkinMesh, band: f64) -> Vec<Vec<(usize, f64)>> {
+    use std::cmp::Ordering;
+    use std::collections::BinaryHeap;
+    let p = &skin.mesh.positions;
+    let n = p.len();
+    let zone = |v: usize| skin.zone.get(v).map_or(0, |z| *z as usize);
+    let nb = skin.mesh.vertex_neighbours();
+    #[derive(PartialEq)]
+    struct Item(f64, usize, usize);
+    impl Eq for Item {}
+    impl PartialOrd for Item {
+        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Item {
+        fn cmp(&self, o: &Self) -> Ordering {
+            o.0.total_cmp(&self.0)
+        }
+    }
+    // Distance to the nearest seam and the zone across it.
+    let mut best: Vec<(f64, usize)> = vec![(f64::INFINITY, usize::MAX); n];
+    let mut heap = BinaryHeap::new();
+    for v in 0..n {
+        for &u in &nb[v] {
+            let u = u as usize;
+            if zone(u) != zone(v) {
+                let d = 0.5 * p[v].distance(p[u]);
+                if d < best[v].0 {
+                    best[v] = (d, zone(u));
+                    heap.push(Item(d, v, zone(u)));
+                }
+            }
+        }
+    }
+    while let Some(Item(d, v, other)) = heap.pop() {
+        if d > best[v].0 || d > band {
+            continue;
+        }
+        for &u in &nb[v] {
+            let u = u as usize;
+            if zone(u) != zone(v) {
+                continue;
+            }
+            let du = d + p[v].distance(p[u]);
+            if du < best[u].0 && du <= band {
+                best[u] = (du, other);
+                heap.push(Item(du, u, other));
+            }
+        }
+    }
+    (0..n)
+        .map(|v| {
+            let (d, other) = best[v];
+            if d > band || other == usize::MAX || band <= 0.0 {
+                return vec![(zone(v), 1.0)];
+            }
+            let t = (d / band).clamp(0.0, 1.0);
+            let own = 0.5 + 0.5 * t * t * (3.0 - 2.0 * t);
+            vec![(zone(v), own), (other, 1.0 - own)]
+        })
+        .collect()
+}
+
 /// The paper's shape: s = 50 for a horse 300 units long (§4), as a fraction of body length.
 pub const PAPER_SHAPE: f64 = 50.0 / 300.0;
 
@@ -76,8 +149,12 @@ pub struct ZoneRbf {
     pub zone: usize,
     /// The centres: this zone's and its neighbours' feature points (and markers).
     pub centres: Vec<Centre>,
-    /// The skin vertices of this zone.
+    /// The skin vertices this zone's interpolant moves: its own, and those of its
+    /// neighbours within [`SEAM_BAND`] of their seam with it.
     pub vertices: Vec<u32>,
+    /// Each of those vertices' share of this interpolant (the shares of a vertex add up to
+    /// one): 1 inside the zone away from its seams, ½ on a seam.
+    pub shares: Vec<f64>,
     system: RbfSystem,
 }
 
@@ -102,8 +179,8 @@ pub struct SkinRbf {
     /// Rest position of each feature vertex and each marker vertex.
     feature_rest: Vec<DVec3>,
     marker_rest: Vec<DVec3>,
-    /// Zone of each marker vertex.
-    marker_zone: Vec<usize>,
+    /// Zone shares of each marker vertex.
+    marker_zone: Vec<Vec<(usize, f64)>>,
 }
 
 /// Where each centre goes in a morph: feature points to their anchors on the morphed
@@ -166,10 +243,13 @@ impl SkinRbf {
                 }
             }
         }
-        let mut vertices: Vec<Vec<u32>> = vec![Vec::new(); nz];
-        for v in 0..skin.mesh.positions.len() as u32 {
-            if let Some(z) = vertices.get_mut(zone_of(v)) {
-                z.push(v);
+        let shares = seam_shares(skin, SEAM_BAND * canonical.body_length().abs());
+        let mut vertices: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nz];
+        for (v, list) in shares.iter().enumerate() {
+            for &(z, w) in list {
+                if let Some(z) = vertices.get_mut(z) {
+                    z.push((v as u32, w));
+                }
             }
         }
         let rest = skin.mesh.positions.clone();
@@ -207,7 +287,8 @@ impl SkinRbf {
                 Ok(ZoneRbf {
                     zone: z,
                     centres,
-                    vertices: vertices[z].clone(),
+                    vertices: vertices[z].iter().map(|(v, _)| *v).collect(),
+                    shares: vertices[z].iter().map(|(_, w)| *w).collect(),
                     system,
                 })
             })
@@ -222,7 +303,12 @@ impl SkinRbf {
             marker_zone: canonical
                 .markers
                 .iter()
-                .map(|m| zone_of(m.vertex))
+                .map(|m| {
+                    shares
+                        .get(m.vertex as usize)
+                        .cloned()
+                        .unwrap_or_else(|| vec![(zone_of(m.vertex), 1.0)])
+                })
                 .collect(),
         })
     }
@@ -271,23 +357,28 @@ impl SkinRbf {
             })
             .collect::<Result<_, SkinError>>()?;
         for (z, d) in parts {
-            for (&v, d) in self.zones[z].vertices.iter().zip(d) {
-                out[v as usize] += d;
+            let zone = &self.zones[z];
+            for ((&v, w), d) in zone.vertices.iter().zip(&zone.shares).zip(d) {
+                out[v as usize] += d * *w;
             }
         }
         Ok(out)
     }
 
-    /// Where marker vertex `i` goes (its zone's interpolant at that one vertex).
+    /// Where marker vertex `i` goes (its zones' interpolants at that one vertex).
     pub fn marker(&self, i: usize, t: &Targets) -> Result<DVec3, SkinError> {
         self.check(t)?;
-        let z = self
+        let shares = self
             .marker_zone
             .get(i)
-            .and_then(|z| self.zones.get(*z))
             .ok_or(SkinError::Mismatch("markers"))?;
         let p = self.marker_rest[i];
-        Ok(p + self.solve(z, t)?.at(p))
+        let mut q = p;
+        for &(z, w) in shares {
+            let z = self.zones.get(z).ok_or(SkinError::Mismatch("markers"))?;
+            q += self.solve(z, t)?.at(p) * w;
+        }
+        Ok(q)
     }
 }
 
@@ -365,5 +456,39 @@ pub fn seam_stats(rest: &SkinMesh, morphed: &[DVec3]) -> SeamStats {
         interior_edges: inside.len(),
         interior_median_deg: pct(&mut inside, 0.5),
         interior_p99_deg: pct(&mut inside, 0.99),
+    }
+}
+
+#[cfg(test)]
+mod seam_tests {
+    use super::*;
+
+    #[test]
+    fn seam_shares_add_up_to_one_and_meet_halfway() {
+        let c = crate::glb::test_canonical();
+        let band = SEAM_BAND * c.body_length();
+        let shares = seam_shares(&c.skin, band);
+        let nb = c.skin.mesh.vertex_neighbours();
+        let (mut banded, mut seam) = (0, 0);
+        for (v, list) in shares.iter().enumerate() {
+            let sum: f64 = list.iter().map(|(_, w)| w).sum();
+            assert!((sum - 1.0).abs() < 1e-12, "vertex {v}: {list:?}");
+            assert_eq!(list[0].0, c.skin.zone[v] as usize);
+            if list.len() > 1 {
+                banded += 1;
+            }
+            let on_seam = nb[v]
+                .iter()
+                .any(|&u| c.skin.zone[u as usize] != c.skin.zone[v]);
+            if on_seam {
+                seam += 1;
+                // Next to the seam each side keeps a little more than half.
+                assert!(list.len() == 2 && list[0].1 < 0.6, "vertex {v}: {list:?}");
+            }
+        }
+        assert!(
+            seam > 1000 && banded > 3 * seam,
+            "{seam} on seams, {banded} in bands"
+        );
     }
 }
