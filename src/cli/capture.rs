@@ -163,6 +163,9 @@ struct App {
     submitted: u64,
     report: ReportPanel,
     flagged: Vec<String>,
+    /// The latest morph's marker vertices at the canonical's size (world frame): the side
+    /// view draws the horse in the posture the morph found.
+    posed: Option<Vec<DVec3>>,
     busy_since: Option<Instant>,
     status: String,
     warning: bool,
@@ -238,6 +241,7 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         submitted: 0,
         report: ReportPanel::default(),
         flagged: Vec::new(),
+        posed: None,
         busy_since: None,
         status: if resumed > 0 {
             format!("resumed {}: {resumed} taken", a.session.display())
@@ -785,6 +789,16 @@ impl App {
                 self.report.rms_pct = Some(r.rms_marker_error_pct);
                 self.report.estimated = r.estimated.len();
                 self.flagged = r.flagged.clone();
+                let k = 1.0 / run.morph.scale.max(1e-6);
+                self.posed =
+                    (run.morph.model.markers.len() == self.canonical.markers.len()).then(|| {
+                        run.morph
+                            .model
+                            .markers
+                            .iter()
+                            .map(|m| m.position * k)
+                            .collect()
+                    });
                 self.report.flagged = r
                     .markers
                     .iter()
@@ -902,9 +916,18 @@ impl App {
                 .markers
                 .iter()
                 .enumerate()
-                .map(|(i, m)| DiagramPoint {
-                    z: m.position.z,
-                    y: m.position.y,
+                .map(|(i, m)| {
+                    let p = self
+                        .posed
+                        .as_ref()
+                        .and_then(|v| v.get(i))
+                        .copied()
+                        .unwrap_or(m.position);
+                    (i, m, p)
+                })
+                .map(|(i, m, p)| DiagramPoint {
+                    z: p.z,
+                    y: p.y,
                     kind: if i == s.current {
                         PointKind::Current
                     } else if self.flagged.contains(&m.id) {
