@@ -66,6 +66,15 @@ fn a_morphed_pony_walks_into_a_valid_glb() {
     assert_eq!(s["withers_rises"].as_u64(), Some(2), "{s}");
     let withers = s["withers_range_mm"].as_f64().expect("withers_range_mm");
     assert!((10.0..=100.0).contains(&withers), "{s}");
+    // The stride's least whole frame is reported, within the stride.
+    let q = &s["skin_quality"];
+    assert!(q["torn_edges"].is_u64() && q["new_folds"].is_u64(), "{s}");
+    let per = s["frames_per_stride"].as_u64().expect("frames_per_stride");
+    assert!(q["frame"].as_u64().is_some_and(|f| f < per), "{s}");
+    assert!(
+        q["max_edge_ratio"].as_f64().is_some_and(|r| r >= 1.0),
+        "{s}"
+    );
     assert!(d.join("walk.png").exists());
 
     let walk = d.join("walk.glb");

@@ -134,6 +134,12 @@ fn print_summary(
         "  withers rise {} times a stride through {:.0} mm; the poll nods through {:.0} mm",
         s.withers_rises, s.withers_range_mm, s.poll_range_mm
     )?;
+    let q = &s.skin_quality;
+    writeln!(
+        out,
+        "  skin: worst frame {} of the stride has {} torn edges and {} new folds (largest edge ratio {:.1})",
+        q.frame, q.torn_edges, q.new_folds, q.max_edge_ratio
+    )?;
     Ok(())
 }
 

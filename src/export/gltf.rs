@@ -77,6 +77,22 @@ pub struct AnimationSummary {
     pub poll_range_mm: f64,
     /// Rest-state normalisation before the walk (none when skipped).
     pub rest: Option<RestChange>,
+    /// The worst frame of the stride for the skin: torn edges and new folds against the
+    /// model's own rest skin (`morph::skin_quality`), and which frame.
+    pub skin_quality: WorstFrame,
+}
+
+/// The frame of a stride whose skin is least whole.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct WorstFrame {
+    /// Frame of the stride (0 = left hind contact).
+    pub frame: usize,
+    /// Its torn edges.
+    pub torn_edges: usize,
+    /// Its new folds.
+    pub new_folds: usize,
+    /// Its largest edge ratio.
+    pub max_edge_ratio: f64,
 }
 
 /// An animated model ready to encode.
@@ -217,6 +233,22 @@ pub fn walk(
     let rises = (0..n)
         .filter(|&i| withers[i] > withers[(i + n - 1) % n] && withers[i] >= withers[(i + 1) % n])
         .count();
+    let check = crate::morph::skin_quality::SkinCheck::new(&model.skin.mesh);
+    let skin_quality = clip
+        .skin
+        .iter()
+        .enumerate()
+        .map(|(frame, skin)| {
+            let q = check.of(skin);
+            WorstFrame {
+                frame,
+                torn_edges: q.torn_edges,
+                new_folds: q.new_folds,
+                max_edge_ratio: q.max_edge_ratio,
+            }
+        })
+        .max_by_key(|w| (w.torn_edges + w.new_folds, std::cmp::Reverse(w.frame)))
+        .unwrap_or_default();
     let summary = AnimationSummary {
         gait: "walk".into(),
         frames: frames.len(),
@@ -234,6 +266,7 @@ pub fn walk(
         withers_rises: rises,
         poll_range_mm: range(&heights("poll")),
         rest: None,
+        skin_quality,
     };
     Ok(Animation {
         clip,

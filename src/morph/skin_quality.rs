@@ -63,10 +63,34 @@ fn normal(p: &[DVec3], t: &[u32; 3]) -> DVec3 {
 
 /// [`SkinQuality`] of `positions` on the canonical skin `rest` (same vertex order).
 pub fn skin_quality(rest: &TriMesh, positions: &[DVec3]) -> SkinQuality {
+    SkinCheck::new(rest).of(positions)
+}
+
+/// The edges of a rest skin, found once, for checking many skins on it (animation frames).
+pub struct SkinCheck<'a> {
+    rest: &'a TriMesh,
+    list: Vec<((u32, u32), [usize; 2])>,
+}
+
+impl<'a> SkinCheck<'a> {
+    /// The check against `rest`.
+    pub fn new(rest: &'a TriMesh) -> SkinCheck<'a> {
+        SkinCheck {
+            rest,
+            list: edges(rest),
+        }
+    }
+
+    /// [`SkinQuality`] of `positions` (same vertex order as the rest skin).
+    pub fn of(&self, positions: &[DVec3]) -> SkinQuality {
+        quality(self.rest, &self.list, positions)
+    }
+}
+
+fn quality(rest: &TriMesh, list: &[((u32, u32), [usize; 2])], positions: &[DVec3]) -> SkinQuality {
     if positions.len() != rest.positions.len() || rest.triangles.is_empty() {
         return SkinQuality::default();
     }
-    let list = edges(rest);
     let ratio = |(a, b): (u32, u32)| {
         let r = rest.positions[a as usize].distance(rest.positions[b as usize]);
         let m = positions[a as usize].distance(positions[b as usize]);
