@@ -899,10 +899,7 @@ pub fn morph_input(
         measurements,
         truth: None,
         posture: crate::morph::posture::joint_angles(&m.model, canonical),
-        skin_quality: crate::morph::skin_quality::skin_quality(
-            &canonical.skin.mesh,
-            &m.model.skin.mesh.positions,
-        ),
+        skin_quality: rbf.skin_quality(&m.model.skin.mesh.positions),
     };
     report.summarise();
     Ok(MorphRun { morph: m, report })

@@ -137,6 +137,26 @@ impl TriMesh {
         )
     }
 
+    /// Every edge shared by exactly two triangles, once, as (lower vertex, higher vertex)
+    /// and the two triangles, sorted by vertices: what a check of the angle across an edge
+    /// or of its length needs.
+    pub fn interior_edges(&self) -> Vec<([u32; 2], [u32; 2])> {
+        let mut half: Vec<([u32; 2], u32)> = Vec::with_capacity(self.triangles.len() * 3);
+        for (k, t) in self.triangles.iter().enumerate() {
+            for e in 0..3 {
+                let (a, b) = (t[e], t[(e + 1) % 3]);
+                half.push(([a.min(b), a.max(b)], k as u32));
+            }
+        }
+        half.sort_unstable();
+        half.chunk_by(|x, y| x.0 == y.0)
+            .filter_map(|run| match run {
+                [(e, f0), (_, f1)] => Some((*e, [*f0, *f1])),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Each vertex's neighbours through triangle edges, sorted and without duplicates.
     pub fn vertex_neighbours(&self) -> Vec<Vec<u32>> {
         let mut nb: Vec<Vec<u32>> = vec![Vec::new(); self.positions.len()];

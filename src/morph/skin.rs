@@ -181,6 +181,8 @@ pub struct SkinRbf {
     marker_rest: Vec<DVec3>,
     /// Zone shares of each marker vertex.
     marker_zone: Vec<Vec<(usize, f64)>>,
+    /// The canonical skin's edges for [`SkinRbf::skin_quality`], measured on first use.
+    check: std::sync::OnceLock<crate::morph::skin_quality::SkinCheck>,
 }
 
 /// Where each centre goes in a morph: feature points to their anchors on the morphed
@@ -310,7 +312,16 @@ impl SkinRbf {
                         .unwrap_or_else(|| vec![(zone_of(m.vertex), 1.0)])
                 })
                 .collect(),
+            check: std::sync::OnceLock::new(),
         })
+    }
+
+    /// Whether a morphed skin (`positions`, the canonical's vertex order) is whole, against
+    /// the canonical's skin; its edges are measured once per canonical, not per morph.
+    pub fn skin_quality(&self, positions: &[DVec3]) -> crate::morph::skin_quality::SkinQuality {
+        self.check
+            .get_or_init(|| crate::morph::skin_quality::SkinCheck::new(&self.skin.mesh))
+            .of(positions)
     }
 
     /// The canonical skin the interpolants were built on.
@@ -412,22 +423,14 @@ pub struct SeamStats {
 
 /// [`SeamStats`] of `morphed` positions on the canonical `rest` skin.
 pub fn seam_stats(rest: &SkinMesh, morphed: &[DVec3]) -> SeamStats {
-    use std::collections::HashMap;
     let tris = &rest.mesh.triangles;
     let normal = |p: &[DVec3], t: &[u32; 3]| {
         let [a, b, c] = t.map(|i| p[i as usize]);
         (b - a).cross(c - a).normalize_or_zero()
     };
-    let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
-    for (k, t) in tris.iter().enumerate() {
-        for e in 0..3 {
-            let (a, b) = (t[e], t[(e + 1) % 3]);
-            edges.entry((a.min(b), a.max(b))).or_default().push(k);
-        }
-    }
     let (mut inside, mut across) = (Vec::new(), Vec::new());
-    for ((a, b), f) in edges {
-        let [f0, f1] = f[..] else { continue };
+    for ([a, b], [f0, f1]) in rest.mesh.interior_edges() {
+        let (f0, f1) = (f0 as usize, f1 as usize);
         let angle = |p: &[DVec3]| {
             normal(p, &tris[f0])
                 .dot(normal(p, &tris[f1]))

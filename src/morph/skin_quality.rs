@@ -6,7 +6,6 @@
 use crate::geometry::TriMesh;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 
 /// An edge is torn when its length ratio to the canonical's, over the median ratio of all
 /// edges, is above this or below its inverse.
@@ -36,97 +35,103 @@ impl SkinQuality {
     }
 }
 
-/// Each interior edge once, with the two triangles that share it.
-fn edges(mesh: &TriMesh) -> Vec<((u32, u32), [usize; 2])> {
-    let mut map: HashMap<(u32, u32), Vec<usize>> = HashMap::with_capacity(mesh.triangles.len() * 2);
-    for (k, t) in mesh.triangles.iter().enumerate() {
-        for e in 0..3 {
-            let (a, b) = (t[e], t[(e + 1) % 3]);
-            map.entry((a.min(b), a.max(b))).or_default().push(k);
-        }
-    }
-    let mut v: Vec<((u32, u32), [usize; 2])> = map
-        .into_iter()
-        .filter_map(|(e, f)| match f[..] {
-            [a, b] => Some((e, [a, b])),
-            _ => None,
-        })
-        .collect();
-    v.sort_unstable_by_key(|(e, _)| *e);
-    v
-}
-
 fn normal(p: &[DVec3], t: &[u32; 3]) -> DVec3 {
     let [a, b, c] = t.map(|i| p.get(i as usize).copied().unwrap_or(DVec3::ZERO));
     (b - a).cross(c - a).normalize_or_zero()
 }
 
-/// [`SkinQuality`] of `positions` on the canonical skin `rest` (same vertex order).
+/// [`SkinQuality`] of `positions` on the canonical skin `rest` (same vertex order). To
+/// check many skins on one rest skin, build a [`SkinCheck`] once.
 pub fn skin_quality(rest: &TriMesh, positions: &[DVec3]) -> SkinQuality {
     SkinCheck::new(rest).of(positions)
 }
 
-/// The edges of a rest skin, found once, for checking many skins on it (animation frames).
-pub struct SkinCheck<'a> {
-    rest: &'a TriMesh,
-    list: Vec<((u32, u32), [usize; 2])>,
+/// One interior edge of the rest skin: its vertices, its two triangles, its rest length
+/// and whether the triangles were already folded at rest.
+#[derive(Clone, Copy, Debug)]
+struct RestEdge {
+    ends: [u32; 2],
+    faces: [u32; 2],
+    length: f64,
+    folded: bool,
 }
 
-impl<'a> SkinCheck<'a> {
+/// A rest skin's edges, measured once, for checking every skin of its topology (each
+/// morph of a canonical, each frame of a walk).
+#[derive(Clone, Debug)]
+pub struct SkinCheck {
+    triangles: Vec<[u32; 3]>,
+    vertices: usize,
+    edges: Vec<RestEdge>,
+}
+
+/// Whether the normals of triangles `f` at `p` are more than [`FOLD_DEG`] apart.
+fn folded(p: &[DVec3], triangles: &[[u32; 3]], f: [u32; 2]) -> bool {
+    let n = |k: u32| normal(p, &triangles[k as usize]);
+    n(f[0]).dot(n(f[1])) < FOLD_DEG.to_radians().cos()
+}
+
+impl SkinCheck {
     /// The check against `rest`.
-    pub fn new(rest: &'a TriMesh) -> SkinCheck<'a> {
+    pub fn new(rest: &TriMesh) -> SkinCheck {
+        let p = &rest.positions;
+        let edges = rest
+            .interior_edges()
+            .into_iter()
+            .map(|(ends, faces)| RestEdge {
+                ends,
+                faces,
+                length: p[ends[0] as usize].distance(p[ends[1] as usize]),
+                folded: folded(p, &rest.triangles, faces),
+            })
+            .collect();
         SkinCheck {
-            rest,
-            list: edges(rest),
+            triangles: rest.triangles.clone(),
+            vertices: p.len(),
+            edges,
         }
     }
 
-    /// [`SkinQuality`] of `positions` (same vertex order as the rest skin).
+    /// [`SkinQuality`] of `positions` (same vertex order as the rest skin; another count
+    /// gives the default, nothing measured).
     pub fn of(&self, positions: &[DVec3]) -> SkinQuality {
-        quality(self.rest, &self.list, positions)
-    }
-}
-
-fn quality(rest: &TriMesh, list: &[((u32, u32), [usize; 2])], positions: &[DVec3]) -> SkinQuality {
-    if positions.len() != rest.positions.len() || rest.triangles.is_empty() {
-        return SkinQuality::default();
-    }
-    let ratio = |(a, b): (u32, u32)| {
-        let r = rest.positions[a as usize].distance(rest.positions[b as usize]);
-        let m = positions[a as usize].distance(positions[b as usize]);
-        m / r.max(1e-12)
-    };
-    let ratios: Vec<f64> = list.iter().map(|(e, _)| ratio(*e)).collect();
-    let mut sorted: Vec<f64> = ratios.iter().copied().filter(|r| r.is_finite()).collect();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted
-        .get(sorted.len() / 2)
-        .copied()
-        .unwrap_or(1.0)
-        .max(1e-12);
-    let mut q = SkinQuality::default();
-    let cos_fold = FOLD_DEG.to_radians().cos();
-    for ((_, [f0, f1]), r) in list.iter().zip(&ratios) {
-        let rel = r / median;
-        let spread = if rel.is_finite() && rel > 0.0 {
-            rel.max(1.0 / rel)
+        if positions.len() != self.vertices || self.edges.is_empty() {
+            return SkinQuality::default();
+        }
+        let ratios: Vec<f64> = self
+            .edges
+            .iter()
+            .map(|e| {
+                let [a, b] = e.ends.map(|v| positions[v as usize]);
+                a.distance(b) / e.length.max(1e-12)
+            })
+            .collect();
+        let mut finite: Vec<f64> = ratios.iter().copied().filter(|r| r.is_finite()).collect();
+        let median = if finite.is_empty() {
+            1.0
         } else {
-            f64::INFINITY
-        };
-        if spread > TEAR_RATIO {
-            q.torn_edges += 1;
+            let mid = finite.len() / 2;
+            *finite.select_nth_unstable_by(mid, f64::total_cmp).1
         }
-        if spread > q.max_edge_ratio {
-            q.max_edge_ratio = spread;
+        .max(1e-12);
+        let mut q = SkinQuality::default();
+        for (e, r) in self.edges.iter().zip(&ratios) {
+            let rel = r / median;
+            let spread = if rel.is_finite() && rel > 0.0 {
+                rel.max(1.0 / rel)
+            } else {
+                f64::INFINITY
+            };
+            if spread > TEAR_RATIO {
+                q.torn_edges += 1;
+            }
+            q.max_edge_ratio = q.max_edge_ratio.max(spread);
+            if !e.folded && folded(positions, &self.triangles, e.faces) {
+                q.new_folds += 1;
+            }
         }
-        let folded = |p: &[DVec3]| {
-            normal(p, &rest.triangles[*f0]).dot(normal(p, &rest.triangles[*f1])) < cos_fold
-        };
-        if folded(positions) && !folded(&rest.positions) {
-            q.new_folds += 1;
-        }
+        q
     }
-    q
 }
 
 #[cfg(test)]
