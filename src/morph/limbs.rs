@@ -1,15 +1,17 @@
 //! The limbs' and the neck's posture from their markers (§3.2, §7): after the hierarchy is
 //! placed, each limb (scapula or femur down to the hoof) and the neck (C7 to the head) is
-//! turned joint by joint, its conformation kept, until its measured markers fit. A limb joint's rule mixes markers of the segments
-//! on both sides of it (the fetlock's uses the splint head and the toe), so on a leg swung
-//! forward or a hock flexed its similarity fit averages two turns; a least-squares fit of
-//! every joint's turn to every marker of the limb does not.
+//! turned joint by joint, its conformation kept, until its measured markers fit. A limb
+//! joint's rule mixes markers of the segments on both sides of it (the fetlock's uses the
+//! splint head and the toe), so on a leg swung forward or a hock flexed its similarity fit
+//! averages two turns; a least-squares fit of every joint's turn to every marker of the
+//! limb does not.
 //!
 //! Damped Gauss-Newton (Levenberg-Marquardt) on a rotation vector per segment relative to
 //! the canonical's joint angle. The shoulder, the hip and the scapula on the thorax turn
 //! freely; the joints below are hinges (elbow, carpus, fetlock, pastern, coffin; stifle,
 //! hock): they flex freely about their axis, while a turn off it is held near the
-//! canonical's, so the few markers of a short segment cannot twist it.
+//! canonical's, so the few markers of a short segment cannot twist it. The neck's links
+//! keep the bend the hierarchy placed (from its end joints' markers) as their prior.
 
 use crate::model::{Anchor, Canonical};
 use glam::{DAffine3, DQuat, DVec3};
@@ -38,17 +40,43 @@ const FREE: [&str; 6] = [
 /// Gauss-Newton steps; the fit converges in three to six.
 const STEPS: usize = 12;
 
+/// How a joint's turn is held when its markers say little.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Joint {
+    /// Shoulder, hip, scapula: weakly toward the canonical's angle.
+    Free,
+    /// Below them: the flexion (about the frame's x, its flexion axis by
+    /// `canonical::segment_frame`) weakly toward the placed angle, the rest firmly toward
+    /// the canonical's.
+    Hinge,
+    /// The neck and head: weakly toward the placed bend.
+    Neck,
+}
+
+impl Joint {
+    /// The prior's weights along the segment's frame axes, and where it holds each turn
+    /// component given the placed turn `placed`.
+    fn prior(self, placed: DVec3) -> (DVec3, DVec3) {
+        match self {
+            Joint::Free => (DVec3::splat(PRIOR), DVec3::ZERO),
+            Joint::Hinge => (
+                DVec3::new(PRIOR, HINGE, HINGE),
+                DVec3::new(placed.x, 0.0, 0.0),
+            ),
+            Joint::Neck => (DVec3::splat(PRIOR), placed),
+        }
+    }
+}
+
 /// One limb's fit problem: its segments (parents first), and each measured marker on it
 /// as (segment, position in that segment's frame, target).
 struct Limb {
     segments: Vec<usize>,
     markers: Vec<(usize, DVec3, DVec3)>,
-    /// Per segment: the canonical's rotation relative to the parent, and the prior's
-    /// weights along the segment's frame axes.
-    rest: Vec<(DQuat, DVec3)>,
-    /// Where the prior holds each turn component: the canonical's angle (0) or the placed
-    /// hierarchy's.
-    anchor: Vec<f64>,
+    /// Per segment: the canonical's rotation relative to the parent.
+    rest: Vec<DQuat>,
+    /// Per segment: the prior's weights along the frame axes, and the turn it holds to.
+    prior: Vec<(DVec3, DVec3)>,
 }
 
 /// The segment that carries marker anchor `a` rigidly: its bone's segment, the segment of
@@ -76,7 +104,7 @@ fn frames(model: &Canonical, limb: &Limb, theta: &[f64], out: &mut [DAffine3]) {
     for (k, &s) in limb.segments.iter().enumerate() {
         let seg = &model.segments[s];
         let v = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]);
-        let relative = limb.rest[k].0 * DQuat::from_scaled_axis(v);
+        let relative = limb.rest[k] * DQuat::from_scaled_axis(v);
         let parent = match seg.parent {
             Some(p) => out[p],
             None => DAffine3::IDENTITY,
@@ -93,9 +121,9 @@ fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine
         let d = world[s].transform_point3(local) - target;
         r.extend([d.x, d.y, d.z]);
     }
-    for (k, (_, w)) in limb.rest.iter().enumerate() {
-        let d = |a: usize| theta[3 * k + a] - limb.anchor[3 * k + a];
-        r.extend([d(0) * w.x, d(1) * w.y, d(2) * w.z]);
+    for (k, (w, to)) in limb.prior.iter().enumerate() {
+        let d = (DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]) - *to) * *w;
+        r.extend([d.x, d.y, d.z]);
     }
     r
 }
@@ -214,72 +242,38 @@ pub fn fit_limbs(
         if markers.len() < 3 {
             continue;
         }
-        // Each joint's turn from the canonical's angle, in the segment's frame; the prior's
-        // weights: free joints weakly everywhere, hinges off their flexion axis.
-        let rest: Vec<(DQuat, DVec3)> = segments
-            .iter()
-            .map(|&s| {
-                let c = rot(canonical, s);
-                let free = FREE.contains(&model.segments[s].name.as_str());
-                let axis = canonical.segments[s].axis.normalize_or(DVec3::X);
-                let w = if free {
-                    DVec3::splat(PRIOR)
-                } else {
-                    // Weights along the frame axes for a hinge about `axis` (a frame's
-                    // flexion axis is its local x).
-                    DVec3::new(
-                        PRIOR * axis.x.abs() + HINGE * (1.0 - axis.x.abs()),
-                        PRIOR * axis.y.abs() + HINGE * (1.0 - axis.y.abs()),
-                        PRIOR * axis.z.abs() + HINGE * (1.0 - axis.z.abs()),
-                    )
-                };
-                (c, w)
-            })
-            .collect();
-        let theta: Vec<f64> = segments
+        // Each joint's turn from the canonical's angle, in the segment's frame, as placed.
+        let rest: Vec<DQuat> = segments.iter().map(|&s| rot(canonical, s)).collect();
+        let placed: Vec<DVec3> = segments
             .iter()
             .zip(&rest)
-            .flat_map(|(&s, (c, _))| {
-                let v = (c.inverse() * rot(model, s)).normalize().to_scaled_axis();
-                [v.x, v.y, v.z]
-            })
+            .map(|(&s, c)| (c.inverse() * rot(model, s)).normalize().to_scaled_axis())
             .collect();
-        // The neck's links and the head keep the placed bend as their prior (the chain
-        // was bent by its end markers); a limb's free joints the canonical's angle; a
-        // hinge its placed flexion and the canonical's angle off its axis.
-        let neck = root == "c7";
-        let anchor: Vec<f64> = segments
+        let prior = segments
             .iter()
-            .enumerate()
-            .flat_map(|(k, &s)| {
-                let free = FREE.contains(&model.segments[s].name.as_str());
-                let t = |a: usize| theta[3 * k + a];
-                if neck {
-                    [t(0), t(1), t(2)]
-                } else if free {
-                    [0.0, 0.0, 0.0]
+            .zip(&placed)
+            .map(|(&s, p)| {
+                let kind = if root == "c7" {
+                    Joint::Neck
+                } else if FREE.contains(&model.segments[s].name.as_str()) {
+                    Joint::Free
                 } else {
-                    [t(0), 0.0, 0.0]
-                }
+                    Joint::Hinge
+                };
+                kind.prior(*p)
             })
             .collect();
-        let rest: Vec<(DQuat, DVec3)> = if neck {
-            rest.into_iter()
-                .map(|(c, _)| (c, DVec3::splat(PRIOR)))
-                .collect()
-        } else {
-            rest
-        };
+        let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
         let limb = Limb {
             segments,
             markers,
             rest,
-            anchor,
+            prior,
         };
         let theta = fit(model, &limb, theta);
         for (k, &s) in limb.segments.iter().enumerate() {
             let v = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]);
-            relative[s] = Some(limb.rest[k].0 * DQuat::from_scaled_axis(v));
+            relative[s] = Some(limb.rest[k] * DQuat::from_scaled_axis(v));
         }
     }
     if relative.iter().all(Option::is_none) {
