@@ -63,14 +63,7 @@ impl Pose {
 /// (rest-state normalisation bakes a pose this way; a frame baked renders like a model).
 pub fn baked(model: &Canonical, world: &[DAffine3], skin: Vec<DVec3>) -> Canonical {
     let mut out = model.clone();
-    for (i, s) in out.segments.iter_mut().enumerate() {
-        let Some(w) = world.get(i) else { continue };
-        s.world_from_segment = *w;
-        s.parent_from_segment = match s.parent.and_then(|p| world.get(p)) {
-            Some(p) => p.inverse() * *w,
-            None => *w,
-        };
-    }
+    out.set_segment_frames(world);
     for m in &mut out.markers {
         if let Some(p) = skin.get(m.vertex as usize) {
             m.position = *p;

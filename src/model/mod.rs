@@ -279,6 +279,17 @@ impl Canonical {
     /// marker with its anchor: bones, muscles and tissue ride on their segments, so the
     /// model then stands in that pose. The skin is left as it is.
     pub fn set_frames(&mut self, world: &[DAffine3]) {
+        self.set_segment_frames(world);
+        let world = self.rest_transforms();
+        let shapes = self.muscle_shapes(&world);
+        for k in &mut self.markers {
+            k.position = k.anchor.position(&world, &shapes, &self.tissues);
+        }
+    }
+
+    /// Moves the segments to `world` (one transform per segment, parents first), markers
+    /// left where they are: for a caller that places them itself (on a posed skin).
+    pub fn set_segment_frames(&mut self, world: &[DAffine3]) {
         for (i, s) in self.segments.iter_mut().enumerate() {
             let Some(w) = world.get(i) else { continue };
             s.world_from_segment = *w;
@@ -286,11 +297,6 @@ impl Canonical {
                 Some(p) => p.inverse() * *w,
                 None => *w,
             };
-        }
-        let world = self.rest_transforms();
-        let shapes = self.muscle_shapes(&world);
-        for k in &mut self.markers {
-            k.position = k.anchor.position(&world, &shapes, &self.tissues);
         }
     }
 

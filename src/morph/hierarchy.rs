@@ -208,11 +208,13 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
             (Some(fa), Some(fd)) => (fa.rotation, fd.rotation),
             _ => (DQuat::IDENTITY, DQuat::IDENTITY),
         };
+        // Each link's turn, at the middle of its arc.
+        let turns: Vec<DQuat> = (0..path.len() - 1)
+            .map(|k| ra.slerp(rd, 0.5 * (arc[k] + arc[k + 1]) / total))
+            .collect();
         let mut bent = vec![q0];
         for (k, w) in path.windows(2).enumerate() {
-            let f = 0.5 * (arc[k] + arc[k + 1]) / total;
-            let link = ra.slerp(rd, f) * ((joint_c[w[1]] - joint_c[w[0]]) * overall);
-            bent.push(bent[k] + link);
+            bent.push(bent[k] + turns[k] * ((joint_c[w[1]] - joint_c[w[0]]) * overall));
         }
         // Rotated onto the measured end-to-end segment; what is left of the end's
         // translation is spread along the chain.
@@ -222,13 +224,10 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
             (qn - q0).normalize_or(DVec3::Z),
         );
         let placed: Vec<DVec3> = bent.iter().map(|p| q0 + rot * (*p - q0)).collect();
-        for (k, &seg) in path.iter().enumerate().skip(1).take(path.len() - 2) {
-            let f = 0.5 * (arc[k] + arc[k + 1]) / total;
-            link_turn[seg] = Some(rot * ra.slerp(rd, f));
-        }
         let residual = qn - placed[placed.len() - 1];
         for (k, &seg) in path.iter().enumerate().skip(1).take(path.len() - 2) {
             joint[seg] = Some(placed[k] + residual * (arc[k] / total));
+            link_turn[seg] = Some(rot * turns[k]);
         }
     }
     // 3. Frames and stretches, parents first (segments are stored parents first).
@@ -255,12 +254,11 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         let aim = primary[i]
             .and_then(|c| joint[c].map(|jc| (joint_c[c], jc)))
             .or_else(|| tips[i].map(|k| (canonical[k], target[k])));
-        // Where the segment's own markers give its turn (the skull's, a limb joint's), that
-        // turn is the start: it carries the roll about the segment's long axis, which
-        // aiming alone cannot see.
-        // A chain link starts from its interpolated turn. Limb segments keep their
-        // parent's: their few lateral markers give a noisy roll, and they flex in the
-        // plane that aiming sees.
+        // The turn aiming starts from. A chain link: its interpolated turn. A midline
+        // segment with markers of its own (the skull): their turn, which carries the roll
+        // about its long axis that aiming alone cannot see. Anything else, limb segments
+        // included (their few lateral markers give a noisy roll, and they flex in the
+        // plane that aiming sees): the parent's.
         let base = match (rule_fit[i], link_turn[i]) {
             (_, Some(t)) => t,
             (Some(f), None)

@@ -88,8 +88,9 @@ pub fn posed_truth(
     let mesh = crate::canonical::skin_surface(&resolved, &shapes, params, cell, &|_, _| {});
     let bvh = Bvh::new(&mesh);
 
+    // Markers are placed on the new skin below.
     let mut out = truth.clone();
-    out.set_frames(&world);
+    out.set_segment_frames(&world);
     // Each new vertex takes the zone of the nearest posed feature point.
     let feature_at: Vec<DVec3> = truth
         .features
