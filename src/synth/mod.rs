@@ -252,36 +252,20 @@ pub fn synth_posed(
     o: &SynthOptions,
     posture: &posture::Posture,
 ) -> Result<Synth, String> {
-    let names = |a: Vec<&str>, b: Vec<&str>| a == b;
-    if !names(
-        canonical.segments.iter().map(|s| s.name.as_str()).collect(),
-        skin.resolved
-            .segments
-            .iter()
-            .map(|s| s.name.as_str())
-            .collect(),
-    ) || canonical.tissues.len() != skin.resolved.tissues.len()
-    {
+    let same_segments = canonical.segments.iter().map(|s| &s.name).eq(skin
+        .resolved
+        .segments
+        .iter()
+        .map(|s| &s.name));
+    if !same_segments || canonical.tissues.len() != skin.resolved.tissues.len() {
         return Err(
             "the spec does not match the canonical model (other segments or tissue): \
              rebuild the model or give its spec"
                 .into(),
         );
     }
-    let cell = skin.cell;
     Ok(synth_with(canonical, o, &|truth, prop| {
-        // The skin's thickness and blend radii are lengths of the body: they scale with it,
-        // as the warped canonical's skin does.
-        let k = prop.size.clamp(0.1, 2.0);
-        let mut params = skin.params.clone();
-        params.blend *= k;
-        params.bone_inflate *= k;
-        params.muscle_inflate *= k;
-        params.tissue_inflate *= k;
-        for b in params.zone_blend.values_mut() {
-            *b *= k;
-        }
-        posed::posed_truth(&truth, skin.resolved, &params, prop, posture, cell * k)
+        posed::posed_truth(&truth, skin.resolved, skin.params, prop, posture, skin.cell)
     }))
 }
 

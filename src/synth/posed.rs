@@ -65,8 +65,24 @@ fn nearest(mesh: &TriMesh, bvh: &Bvh, p: DVec3) -> u32 {
     crate::canonical::nearest_vertex(mesh, bvh, p)
 }
 
+/// The skin's thickness, blend radii and grid are lengths of the body: on a target `size`
+/// times the canonical's they scale with it, as the warped canonical's skin does.
+fn scaled(params: &SkinParams, size: f64) -> SkinParams {
+    let mut p = params.clone();
+    p.cell *= size;
+    p.blend *= size;
+    p.bone_inflate *= size;
+    p.muscle_inflate *= size;
+    p.tissue_inflate *= size;
+    for b in p.zone_blend.values_mut() {
+        *b *= size;
+    }
+    p
+}
+
 /// `truth` (a warped canonical standing square, built from `r` with the skin `params`)
-/// in `posture`, its skin made anew from the posed components on a grid of `cell` metres.
+/// in `posture`, its skin made anew from the posed components on a grid of `cell` metres
+/// at the canonical's size (the skin's lengths scale with the target's `prop.size`).
 /// The hooves stay on the ground (the lowest hoof where it was).
 pub fn posed_truth(
     truth: &Canonical,
@@ -76,6 +92,14 @@ pub fn posed_truth(
     posture: &Posture,
     cell: f64,
 ) -> Canonical {
+    let size = prop.size.max(1e-6);
+    let params = scaled(
+        &SkinParams {
+            cell,
+            ..params.clone()
+        },
+        size,
+    );
     let mut pose = posture.pose(truth);
     let rest = truth.rest_transforms();
     let lift = truth.lowest_hoof(&pose.world(truth)) - truth.lowest_hoof(&rest);
@@ -85,7 +109,7 @@ pub fn posed_truth(
     let world = pose.world(truth);
     let shapes = truth.muscle_shapes(&world);
     let resolved = posed_resolved(r, truth, prop, &world);
-    let mesh = crate::canonical::skin_surface(&resolved, &shapes, params, cell, &|_, _| {});
+    let mesh = crate::canonical::skin_surface(&resolved, &shapes, &params, params.cell, &|_, _| {});
     let bvh = Bvh::new(&mesh);
 
     // Markers are placed on the new skin below.
