@@ -133,6 +133,8 @@ fn leave_out(
         .zip(&m.markers)
         .map(|(k, p)| (!m.estimated.contains(&k.id)).then_some(*p))
         .collect();
+    // An estimated marker has nothing measured to compare a prediction with.
+    let was_measured: Vec<bool> = measured.iter().map(Option::is_some).collect();
     for &e in exclude {
         if let Some(x) = measured.get_mut(e) {
             *x = None;
@@ -142,7 +144,7 @@ fn leave_out(
     (0..n)
         .into_par_iter()
         .map(|i| {
-            if !which.contains(&i) {
+            if !which.contains(&i) || !was_measured[i] {
                 return None;
             }
             m.markers.get(i)?;

@@ -199,3 +199,66 @@ fn a_bad_posture_gets_a_clear_error() {
         "nothing is written on a bad posture"
     );
 }
+
+#[test]
+fn a_turned_head_with_no_head_markers_flags_nothing_it_did_not_measure() {
+    let canonical =
+        canter::glb::read(&std::fs::read(root().join("canonical/horse.glb")).unwrap()).unwrap();
+    let spec = canter::spec::Spec::load(&root().join("canonical/horse")).unwrap();
+    let resolved = spec.resolve().unwrap();
+    let mut source = SkinSource::new(&resolved, &spec.creature.skin);
+    source.cell *= 2.0;
+    let posture = Posture::named("head-left", &canonical).unwrap();
+    let o = SynthOptions {
+        preset: Preset::Riding,
+        seed: 7,
+        noise: 1e-3,
+        scale: 1.0,
+    };
+    let s = synth_posed(&canonical, source, &o, &posture).unwrap();
+    // The operator could not reach the head: none of its 17 markers is taken.
+    let ids = canter::protocol::markers();
+    let head = [
+        "muzzle",
+        "nasion",
+        "poll",
+        "nostril",
+        "facial_crest",
+        "supraorbital",
+        "lateral_canthus",
+        "tmj",
+        "ear_base",
+        "mandible_angle",
+    ];
+    let bare = |id: &str| {
+        id.trim_start_matches("l_")
+            .trim_start_matches("r_")
+            .to_string()
+    };
+    let pts: Vec<_> = s
+        .markers
+        .iter()
+        .zip(ids)
+        .map(|(p, k)| (!head.contains(&bare(&k.id).as_str())).then_some(*p))
+        .collect();
+    let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical)).unwrap();
+    let run = canter::report::morph_input(
+        &canonical,
+        &rbf,
+        &canter::report::Input::Markers(pts),
+        "no head",
+        0.0,
+    )
+    .unwrap();
+    let r = &run.report;
+    assert_eq!(r.estimated.len(), 17, "{:?}", r.estimated);
+    for row in r.markers.iter().filter(|m| m.estimated) {
+        assert!(
+            !row.flagged,
+            "{} was estimated, not measured, yet flagged",
+            row.id
+        );
+        assert!(row.loo_residual_m.is_none(), "{}", row.id);
+    }
+    assert!(r.flagged.len() <= 2, "flagged {:?}", r.flagged);
+}
