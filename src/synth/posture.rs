@@ -206,6 +206,7 @@ impl Posture {
                     if !(0.0..=1.0).contains(&f) {
                         return Err(format!("`{name}`: the walk phase must be from 0 to 1"));
                     }
+                    crate::anim::walk::Walk::new(model).map_err(|e| format!("`{name}`: {e}"))?;
                     return Ok(Posture {
                         name: name.into(),
                         turns: Vec::new(),
@@ -313,11 +314,12 @@ impl Posture {
     /// The pose of `model` this posture gives (segments it names that the model does
     /// not have are skipped).
     pub fn pose(&self, model: &Canonical) -> Pose {
-        let mut pose = match self.walk_phase {
-            Some(f) => match crate::anim::walk::Walk::new(model) {
-                Ok(w) => w.joint_pose(model, f * w.stride_s),
-                Err(_) => Pose::rest(model),
-            },
+        // `named` checked that a walk frame's model can walk.
+        let walk = self
+            .walk_phase
+            .and_then(|f| Some((f, crate::anim::walk::Walk::new(model).ok()?)));
+        let mut pose = match walk {
+            Some((f, w)) => w.joint_pose(model, f * w.stride_s),
             None => Pose::rest(model),
         };
         for t in &self.turns {
