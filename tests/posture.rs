@@ -2,42 +2,53 @@
 //! skin built anew from their posed components, morphed from their markers.
 
 use crate::util::{canter, root, stderr, stdout, tempdir};
+use canter::model::Canonical;
 use canter::morph::skin::{SkinOptions, SkinRbf};
+use canter::report::MorphRun;
 use canter::synth::posture::Posture;
-use canter::synth::{Preset, SkinSource, SynthOptions, synth_posed};
+use canter::synth::{Preset, SkinSource, Synth, SynthOptions, synth_posed};
+use glam::DVec3;
+use std::sync::OnceLock;
 
-#[test]
-fn a_turned_head_is_found_and_the_skin_stays_whole() {
-    let canonical =
-        canter::glb::read(&std::fs::read(root().join("canonical/horse.glb")).unwrap()).unwrap();
+fn canonical() -> &'static Canonical {
+    static C: OnceLock<Canonical> = OnceLock::new();
+    C.get_or_init(|| {
+        canter::glb::read(&std::fs::read(root().join("canonical/horse.glb")).unwrap()).unwrap()
+    })
+}
+
+fn rbf() -> &'static SkinRbf {
+    static R: OnceLock<SkinRbf> = OnceLock::new();
+    R.get_or_init(|| SkinRbf::new(canonical(), SkinOptions::paper(canonical())).unwrap())
+}
+
+/// A riding horse (`seed`, 1 mm noise) in the named `posture`, its skin built on a grid
+/// `coarse` times the spec's.
+fn posed(posture: &str, seed: u64, coarse: f64) -> Synth {
     let spec = canter::spec::Spec::load(&root().join("canonical/horse")).unwrap();
     let resolved = spec.resolve().unwrap();
-    let source = SkinSource::new(&resolved, &spec.creature.skin);
-    let posture = Posture::named("head-left", &canonical).unwrap();
+    let mut source = SkinSource::new(&resolved, &spec.creature.skin);
+    source.cell *= coarse;
     let o = SynthOptions {
         preset: Preset::Riding,
-        seed: 1,
+        seed,
         noise: 1e-3,
         scale: 1.0,
     };
-    let s = synth_posed(&canonical, source, &o, &posture).unwrap();
-    let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical)).unwrap();
-    let pts: Vec<_> = s.markers.iter().map(|p| Some(*p)).collect();
-    let run = canter::report::morph_input(
-        &canonical,
-        &rbf,
-        &canter::report::Input::Markers(pts),
-        "head-left",
-        0.0,
-    )
-    .unwrap();
-    let r = &run.report;
-    // Before the trunk alignment and the bending neck: 1.11 %, skull and mandible 24°
-    // off, 12 torn edges and 14 new folds at the head-neck seam.
-    assert!(r.rms_marker_error_pct < 0.6, "{}", r.rms_marker_error_pct);
-    // The all-marker alignment flagged the head's markers here (nasion, supraorbitals,
-    // canthi); the trunk alignment and the bending neck flag none of them.
-    let head = [
+    let posture = Posture::named(posture, canonical()).unwrap();
+    synth_posed(canonical(), source, &o, &posture).unwrap()
+}
+
+/// The morph and report of markers `pts` (`None`: not taken).
+fn morph(pts: Vec<Option<DVec3>>, name: &str) -> MorphRun {
+    let input = canter::report::Input::Markers(pts);
+    canter::report::morph_input(canonical(), rbf(), &input, name, 0.0).unwrap()
+}
+
+/// Whether a marker is on the head or the upper neck (`l_`/`r_` left off).
+fn on_head(id: &str) -> bool {
+    let bare = id.trim_start_matches("l_").trim_start_matches("r_");
+    [
         "muzzle",
         "nasion",
         "poll",
@@ -48,28 +59,40 @@ fn a_turned_head_is_found_and_the_skin_stays_whole() {
         "tmj",
         "ear_base",
         "mandible_angle",
-        "atlas_wing",
-        "c3",
-        "c6",
-    ];
-    let bare = |id: &str| {
-        id.trim_start_matches("l_")
-            .trim_start_matches("r_")
-            .to_string()
-    };
+    ]
+    .contains(&bare)
+}
+
+/// [`on_head`], or on the neck (atlas wings, C3, C6).
+fn on_head_or_neck(id: &str) -> bool {
+    let bare = id.trim_start_matches("l_").trim_start_matches("r_");
+    on_head(id) || ["atlas_wing", "c3", "c6"].contains(&bare)
+}
+
+#[test]
+fn a_turned_head_is_found_and_the_skin_stays_whole() {
+    let canonical = canonical();
+    let s = posed("head-left", 1, 1.0);
+    let run = morph(s.markers.iter().map(|p| Some(*p)).collect(), "head-left");
+    let r = &run.report;
+    // Before the trunk alignment and the bending neck: 1.11 %, skull and mandible 24°
+    // off, 12 torn edges and 14 new folds at the head-neck seam.
+    assert!(r.rms_marker_error_pct < 0.6, "{}", r.rms_marker_error_pct);
+    // The all-marker alignment flagged the head's markers here (nasion, supraorbitals,
+    // canthi); the trunk alignment and the bending neck flag none of them.
     assert!(
-        !r.flagged.iter().any(|f| head.contains(&bare(f).as_str())),
+        !r.flagged.iter().any(|f| on_head_or_neck(f)),
         "a clean posed set flags {:?}",
         r.flagged
     );
     assert_eq!(r.skin_quality.new_folds, 0, "{:?}", r.skin_quality);
     assert!(r.skin_quality.torn_edges <= 6, "{:?}", r.skin_quality);
-    let truth = canter::report::compare_to_truth(&run.morph.model, &s.truth, &canonical).unwrap();
+    let truth = canter::report::compare_to_truth(&run.morph.model, &s.truth, canonical).unwrap();
     let angles = truth.joint_angle_deg.unwrap();
     assert!(angles.rms < 3.0, "{angles:?}");
     // The head's joints with markers of their own within 6° of the truth (24° before);
     // how the turn shares out over the neck's links the markers say less precisely.
-    let errors = canter::morph::posture::turn_errors(&run.morph.model, &s.truth, &canonical);
+    let errors = canter::morph::posture::turn_errors(&run.morph.model, &s.truth, canonical);
     for name in ["t1", "skull", "mandible"] {
         let e = errors[canonical.segment(name).unwrap()];
         assert!(e < 6.0, "{name}: {e:.1}° from the truth");
@@ -202,54 +225,15 @@ fn a_bad_posture_gets_a_clear_error() {
 
 #[test]
 fn a_turned_head_with_no_head_markers_flags_nothing_it_did_not_measure() {
-    let canonical =
-        canter::glb::read(&std::fs::read(root().join("canonical/horse.glb")).unwrap()).unwrap();
-    let spec = canter::spec::Spec::load(&root().join("canonical/horse")).unwrap();
-    let resolved = spec.resolve().unwrap();
-    let mut source = SkinSource::new(&resolved, &spec.creature.skin);
-    source.cell *= 2.0;
-    let posture = Posture::named("head-left", &canonical).unwrap();
-    let o = SynthOptions {
-        preset: Preset::Riding,
-        seed: 7,
-        noise: 1e-3,
-        scale: 1.0,
-    };
-    let s = synth_posed(&canonical, source, &o, &posture).unwrap();
+    let s = posed("head-left", 7, 2.0);
     // The operator could not reach the head: none of its 17 markers is taken.
-    let ids = canter::protocol::markers();
-    let head = [
-        "muzzle",
-        "nasion",
-        "poll",
-        "nostril",
-        "facial_crest",
-        "supraorbital",
-        "lateral_canthus",
-        "tmj",
-        "ear_base",
-        "mandible_angle",
-    ];
-    let bare = |id: &str| {
-        id.trim_start_matches("l_")
-            .trim_start_matches("r_")
-            .to_string()
-    };
     let pts: Vec<_> = s
         .markers
         .iter()
-        .zip(ids)
-        .map(|(p, k)| (!head.contains(&bare(&k.id).as_str())).then_some(*p))
+        .zip(canter::protocol::markers())
+        .map(|(p, k)| (!on_head(&k.id)).then_some(*p))
         .collect();
-    let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical)).unwrap();
-    let run = canter::report::morph_input(
-        &canonical,
-        &rbf,
-        &canter::report::Input::Markers(pts),
-        "no head",
-        0.0,
-    )
-    .unwrap();
+    let run = morph(pts, "no head");
     let r = &run.report;
     assert_eq!(r.estimated.len(), 17, "{:?}", r.estimated);
     for row in r.markers.iter().filter(|m| m.estimated) {
