@@ -38,6 +38,26 @@ fn skin(c: &mut Criterion) {
             m
         })
     });
+    // Mending a mid-stride skin where its bends squash it (part of `morph_skin`).
+    let walking = common::walking(&canonical);
+    let pts: Vec<Option<DVec3>> = walking.markers.iter().map(|p| Some(*p)).collect();
+    let stride = canter::morph::from_markers(&canonical, &pts).expect("morph");
+    let raw = rbf
+        .morph(&Targets::of(&stride.model, &stride.markers))
+        .expect("skin");
+    g.bench_function("mend_walk_frame", |b| {
+        b.iter(|| {
+            let mut p = raw.clone();
+            rbf.mend(&mut p)
+        })
+    });
+    g.bench_function("full_morph_walk_frame", |b| {
+        b.iter(|| {
+            let mut m = canter::morph::from_markers(&canonical, &pts).expect("morph");
+            canter::morph::morph_skin(&rbf, &mut m).expect("skin");
+            m
+        })
+    });
     let mut full = components.clone();
     canter::morph::morph_skin(&rbf, &mut full).expect("skin");
     g.bench_function("leave_one_out_report", |b| {

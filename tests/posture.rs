@@ -112,6 +112,24 @@ fn a_turned_head_is_found_and_the_skin_stays_whole() {
 }
 
 #[test]
+fn a_flexed_knee_and_a_walk_frame_keep_the_skin_whole() {
+    // Before the skin was mended where it squashes: 28 torn edges and 14 new folds at the
+    // inside of the 90° knee, 93 and 63 under the chest and at the elbows mid-stride.
+    for (posture, max_folds) in [("knee-flexed", 10), ("walk:0.35", 10)] {
+        let s = posed(posture, 3, 2.0);
+        let run = morph(s.markers.iter().map(|p| Some(*p)).collect(), posture);
+        let q = run.report.skin_quality;
+        assert_eq!(q.torn_edges, 0, "{posture}: {q:?}");
+        assert!(q.new_folds <= max_folds, "{posture}: {q:?}");
+        assert!(q.max_edge_ratio < 4.0, "{posture}: {q:?}");
+        // Mending moves the skin along itself, not off the horse.
+        let truth = canter::report::compare_to_truth(&run.morph.model, &s.truth, canonical());
+        let d = truth.unwrap().skin_distance_pct.unwrap();
+        assert!(d.mean < 0.75, "{posture}: {d:?}");
+    }
+}
+
+#[test]
 fn synth_records_the_posture_and_the_morph_reports_it() {
     let dir = tempdir();
     let o = canter(

@@ -57,7 +57,8 @@ pub struct AnimationSummary {
     pub stride_s: f64,
     /// Distance covered per stride, metres.
     pub stride_m: f64,
-    /// Median time to deform the skin for one frame (weights × feature motion), ms.
+    /// Median time to pose the skin for one frame (weights × feature motion, then the
+    /// mend where a bend squashes it), ms.
     pub ms_per_frame: f64,
     /// Time to factorise the zones and compute the weight rows, once per model, seconds.
     pub weights_s: f64,
@@ -168,6 +169,10 @@ pub fn walk(
         ..Clip::default()
     };
     let mut deform_ms = Vec::with_capacity(per);
+    // Each posed frame is mended where a bend squashes it (`morph::skin_relax`), against
+    // the model's own rest skin, which also judges the frames below.
+    let check = crate::morph::skin_quality::SkinCheck::new(&model.skin.mesh);
+    let relax = crate::morph::skin_relax::SkinRelax::new(&model.skin.mesh);
     for (k, f) in frames.iter().enumerate() {
         let world = f.pose.world(model);
         let lift = DAffine3::from_translation(-travel(k));
@@ -192,7 +197,8 @@ pub fn walk(
         if k < per {
             let shapes = model.muscle_shapes(&world);
             let start = Instant::now();
-            let skin = weights.deform(model, &world, &shapes);
+            let mut skin = weights.deform(model, &world, &shapes);
+            relax.mend(&check, &mut skin, &[]);
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
@@ -233,7 +239,6 @@ pub fn walk(
     let rises = (0..n)
         .filter(|&i| withers[i] > withers[(i + n - 1) % n] && withers[i] >= withers[(i + 1) % n])
         .count();
-    let check = crate::morph::skin_quality::SkinCheck::new(&model.skin.mesh);
     let skin_quality = clip
         .skin
         .iter()

@@ -14,6 +14,7 @@ pub mod limbs;
 pub mod rest;
 pub mod skin;
 pub mod skin_quality;
+pub mod skin_relax;
 pub mod tape;
 
 pub use components::AppliedScale;
@@ -147,7 +148,8 @@ pub fn from_aligned(
 /// `rbf` (§4): the model gets the morphed skin, and its marker vertices their places on it.
 pub fn morph_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph) -> Result<(), skin::SkinError> {
     let targets = skin::Targets::of(&m.model, &m.markers);
-    let positions = rbf.morph(&targets)?;
+    let mut positions = rbf.morph(&targets)?;
+    rbf.mend(&mut positions);
     for k in &mut m.model.markers {
         if let Some(p) = positions.get(k.vertex as usize) {
             k.position = *p;

@@ -183,6 +183,10 @@ pub struct SkinRbf {
     marker_zone: Vec<Vec<(usize, f64)>>,
     /// The canonical skin's edges for [`SkinRbf::skin_quality`], measured on first use.
     check: std::sync::OnceLock<crate::morph::skin_quality::SkinCheck>,
+    /// The canonical skin's neighbourhoods for [`SkinRbf::mend`], built on first use.
+    relax: std::sync::OnceLock<crate::morph::skin_relax::SkinRelax>,
+    /// Skin vertex of each marker.
+    marker_vertex: Vec<usize>,
 }
 
 /// Where each centre goes in a morph: feature points to their anchors on the morphed
@@ -313,6 +317,12 @@ impl SkinRbf {
                 })
                 .collect(),
             check: std::sync::OnceLock::new(),
+            relax: std::sync::OnceLock::new(),
+            marker_vertex: canonical
+                .markers
+                .iter()
+                .map(|m| m.vertex as usize)
+                .collect(),
         })
     }
 
@@ -322,6 +332,28 @@ impl SkinRbf {
         self.check
             .get_or_init(|| crate::morph::skin_quality::SkinCheck::new(&self.skin.mesh))
             .of(positions)
+    }
+
+    /// Mends a morphed or posed skin (`positions`, the canonical's vertex order) where it
+    /// is torn or nearly so ([`crate::morph::skin_relax`]); markers pinned by
+    /// [`SkinOptions::include_markers`] stay put.
+    pub fn mend(&self, positions: &mut [DVec3]) -> crate::morph::skin_relax::Mended {
+        let check = self
+            .check
+            .get_or_init(|| crate::morph::skin_quality::SkinCheck::new(&self.skin.mesh));
+        let relax = self
+            .relax
+            .get_or_init(|| crate::morph::skin_relax::SkinRelax::new(&self.skin.mesh));
+        // Markers that the interpolants pin to the measured points stay there.
+        let mut pinned = vec![false; positions.len()];
+        if self.options.include_markers {
+            for &v in &self.marker_vertex {
+                if let Some(p) = pinned.get_mut(v) {
+                    *p = true;
+                }
+            }
+        }
+        relax.mend(check, positions, &pinned)
     }
 
     /// The canonical skin the interpolants were built on.

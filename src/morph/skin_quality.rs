@@ -92,12 +92,33 @@ impl SkinCheck {
         }
     }
 
-    /// [`SkinQuality`] of `positions` (same vertex order as the rest skin; another count
-    /// gives the default, nothing measured).
-    pub fn of(&self, positions: &[DVec3]) -> SkinQuality {
+    /// The rest skin's interior edges and their rest lengths.
+    pub fn rest_edges(&self) -> impl Iterator<Item = ([u32; 2], f64)> + '_ {
+        self.edges.iter().map(|e| (e.ends, e.length))
+    }
+
+    /// The vertices of every edge whose length ratio over the median is beyond `spread`
+    /// (either way) and, with `folds`, of every new fold; and the median ratio: where a
+    /// skin is torn, or about to be.
+    pub fn suspects(&self, positions: &[DVec3], spread: f64, folds: bool) -> (Vec<u32>, f64) {
         if positions.len() != self.vertices || self.edges.is_empty() {
-            return SkinQuality::default();
+            return (Vec::new(), 1.0);
         }
+        let (ratios, median) = self.ratios(positions);
+        let mut out = Vec::new();
+        for (e, r) in self.edges.iter().zip(&ratios) {
+            let rel = r / median;
+            let bad = !(rel.is_finite() && rel > 0.0 && rel.max(1.0 / rel) <= spread);
+            if bad || (folds && !e.folded && folded(positions, &self.triangles, e.faces)) {
+                out.extend(e.ends);
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        (out, median)
+    }
+
+    fn ratios(&self, positions: &[DVec3]) -> (Vec<f64>, f64) {
         let ratios: Vec<f64> = self
             .edges
             .iter()
@@ -114,6 +135,16 @@ impl SkinCheck {
             *finite.select_nth_unstable_by(mid, f64::total_cmp).1
         }
         .max(1e-12);
+        (ratios, median)
+    }
+
+    /// [`SkinQuality`] of `positions` (same vertex order as the rest skin; another count
+    /// gives the default, nothing measured).
+    pub fn of(&self, positions: &[DVec3]) -> SkinQuality {
+        if positions.len() != self.vertices || self.edges.is_empty() {
+            return SkinQuality::default();
+        }
+        let (ratios, median) = self.ratios(positions);
         let mut q = SkinQuality::default();
         for (e, r) in self.edges.iter().zip(&ratios) {
             let rel = r / median;
