@@ -104,6 +104,28 @@ pub fn tape() -> &'static [TapeInfo] {
     })
 }
 
+/// Whether marker `id` is a landmark of the head ahead of the poll (muzzle to jaw and
+/// ears, either side): what a head length scales about the poll, and what a turned head
+/// carries.
+pub fn on_head(id: &str) -> bool {
+    const HEAD: [&str; 9] = [
+        "muzzle",
+        "nasion",
+        "nostril",
+        "facial_crest",
+        "supraorbital",
+        "lateral_canthus",
+        "tmj",
+        "ear_base",
+        "mandible_angle",
+    ];
+    let bare = id
+        .strip_prefix("l_")
+        .or_else(|| id.strip_prefix("r_"))
+        .unwrap_or(id);
+    HEAD.contains(&bare)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,6 +141,9 @@ mod tests {
         assert_eq!(t.len(), 30);
         assert_eq!(t[10].id, "heart_girth");
         assert_eq!(t[10].landmarks, vec!["withers", "xiphoid"]);
+        // Every head landmark is a marker id; the poll is not one of them.
+        assert_eq!(m.iter().filter(|k| on_head(&k.id)).count(), 16);
+        assert!(!on_head("poll") && on_head("l_tmj") && on_head("muzzle"));
         // Every tape landmark is a marker id.
         for x in t {
             for l in &x.landmarks {

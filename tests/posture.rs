@@ -45,22 +45,9 @@ fn morph(pts: Vec<Option<DVec3>>, name: &str) -> MorphRun {
     canter::report::morph_input(canonical(), rbf(), &input, name, 0.0).unwrap()
 }
 
-/// Whether a marker is on the head or the upper neck (`l_`/`r_` left off).
+/// Whether a marker is on the head, the poll included.
 fn on_head(id: &str) -> bool {
-    let bare = id.trim_start_matches("l_").trim_start_matches("r_");
-    [
-        "muzzle",
-        "nasion",
-        "poll",
-        "nostril",
-        "facial_crest",
-        "supraorbital",
-        "lateral_canthus",
-        "tmj",
-        "ear_base",
-        "mandible_angle",
-    ]
-    .contains(&bare)
+    canter::protocol::on_head(id) || id == "poll"
 }
 
 /// [`on_head`], or on the neck (atlas wings, C3, C6).

@@ -109,7 +109,7 @@ pub fn estimate_markers(canonical: &Canonical, tape: &Tape) -> Option<Vec<DVec3>
     if let (Some(hl), Some(poll)) = (t("head_length"), get(&m, "poll")) {
         let k = hl / poll.distance(get(&m, "muzzle")?).max(1e-6);
         for (i, p) in m.iter_mut().enumerate() {
-            if is_head(&ids[i].id) {
+            if crate::protocol::on_head(&ids[i].id) {
                 *p = poll + (*p - poll) * k;
             }
         }
@@ -119,7 +119,7 @@ pub fn estimate_markers(canonical: &Canonical, tape: &Tape) -> Option<Vec<DVec3>
         let d = poll - w;
         let shift = d.normalize_or_zero() * (nl - d.length());
         for (i, p) in m.iter_mut().enumerate() {
-            if is_head(&ids[i].id) || ids[i].id == "poll" {
+            if crate::protocol::on_head(&ids[i].id) || ids[i].id == "poll" {
                 *p += shift;
             }
         }
@@ -240,22 +240,3 @@ const HIND: [&str; 12] = [
     "hind_coronet",
     "hind_toe",
 ];
-
-fn is_head(id: &str) -> bool {
-    const HEAD: [&str; 9] = [
-        "muzzle",
-        "nasion",
-        "nostril",
-        "facial_crest",
-        "supraorbital",
-        "lateral_canthus",
-        "tmj",
-        "ear_base",
-        "mandible_angle",
-    ];
-    let bare = id
-        .strip_prefix("l_")
-        .or_else(|| id.strip_prefix("r_"))
-        .unwrap_or(id);
-    HEAD.contains(&bare)
-}
