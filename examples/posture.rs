@@ -6,7 +6,7 @@
 //! `cargo run --release --example posture [-- --random N] [-- --preset P]`
 
 use canter::morph::skin::{SkinOptions, SkinRbf};
-use canter::morph::skin_quality::skin_quality;
+use canter::morph::skin_quality::{SkinCheck, TEAR_RATIO};
 use canter::synth::posture::{NAMES, Posture};
 use canter::synth::{Preset, Rng, SkinSource, SynthOptions, synth_posed};
 
@@ -102,7 +102,7 @@ fn main() -> anyhow::Result<()> {
             }
             torn_edges_by_place(&canonical, &run.morph.model.skin.mesh.positions);
         }
-        let q = skin_quality(&canonical.skin.mesh, &run.morph.model.skin.mesh.positions);
+        let q = run.report.skin_quality;
         let (angle, dist) = truth.as_ref().map_or((None, None), |t| {
             (t.joint_angle_deg.clone(), t.skin_distance_pct)
         });
@@ -121,51 +121,17 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Where the torn edges are (`--debug`): counted by zone, stretched or squashed.
+/// Where the torn edges and new folds are (`--debug`): their vertices, counted by zone.
 fn torn_edges_by_place(canonical: &canter::model::Canonical, positions: &[glam::DVec3]) {
-    let rest = &canonical.skin.mesh;
-    let edges = rest.interior_edges();
-    let ratio: Vec<f64> = edges
-        .iter()
-        .map(|([a, b], _)| {
-            let (a, b) = (*a as usize, *b as usize);
-            positions[a].distance(positions[b]) / rest.positions[a].distance(rest.positions[b])
-        })
-        .collect();
-    let mut sorted = ratio.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let seen = SkinCheck::new(&canonical.skin.mesh).inspect(positions, TEAR_RATIO, true);
     let mut count = std::collections::BTreeMap::new();
-    for (([a, _], _), r) in edges.iter().zip(&ratio) {
-        let r = r / median;
-        if (0.25..=4.0).contains(&r) {
-            continue;
-        }
-        let v = *a as usize;
-        let zone = &canonical.zones[canonical.skin.zone[v] as usize].name;
-        let kind = if r > 4.0 { "stretched" } else { "squashed" };
-        *count.entry((zone.clone(), kind)).or_insert(0) += 1;
+    for &v in &seen.suspects {
+        let zone = canonical.skin.zone[v as usize] as usize;
+        *count
+            .entry(canonical.zones[zone].name.as_str())
+            .or_insert(0) += 1;
     }
-    let normal = |p: &[glam::DVec3], t: [u32; 3]| {
-        let [a, b, c] = t.map(|i| p[i as usize]);
-        (b - a).cross(c - a).normalize_or_zero()
-    };
-    for ([a, _], [f0, f1]) in &edges {
-        let t = &rest.triangles;
-        let cos = |p: &[glam::DVec3]| normal(p, t[*f0 as usize]).dot(normal(p, t[*f1 as usize]));
-        let limit = 120f64.to_radians().cos();
-        if cos(positions) < limit && cos(&rest.positions) >= limit {
-            let zone = &canonical.zones[canonical.skin.zone[*a as usize] as usize].name;
-            let q = positions[*a as usize];
-            *count
-                .entry((
-                    format!("{zone} at {:.2} {:.2} {:.2}", q.x, q.y, q.z),
-                    "folded",
-                ))
-                .or_insert(0) += 1;
-        }
-    }
-    for ((zone, kind), n) in count {
-        println!("  torn: {n:4} {kind:9} zone {zone}");
+    for (zone, n) in count {
+        println!("  torn or folded: {n:4} vertices in zone {zone}");
     }
 }

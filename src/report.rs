@@ -864,7 +864,7 @@ pub fn morph_input(
     };
     timings.components = ms(t);
     let t = std::time::Instant::now();
-    morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
+    let mended = morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
     timings.skin = skin_setup_ms + ms(t);
     let t = std::time::Instant::now();
     let (markers, measurements) = match &tape {
@@ -901,7 +901,7 @@ pub fn morph_input(
         measurements,
         truth: None,
         posture: crate::morph::posture::joint_angles(&m.model, canonical),
-        skin_quality: rbf.skin_quality(&m.model.skin.mesh.positions),
+        skin_quality: mended.quality,
     };
     report.summarise();
     Ok(MorphRun { morph: m, report })

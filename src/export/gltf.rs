@@ -170,9 +170,10 @@ pub fn walk(
     };
     let mut deform_ms = Vec::with_capacity(per);
     // Each posed frame is mended where a bend squashes it (`morph::skin_relax`), against
-    // the model's own rest skin, which also judges the frames below.
+    // the model's own rest skin, and judged by it.
     let check = crate::morph::skin_quality::SkinCheck::new(&model.skin.mesh);
     let relax = crate::morph::skin_relax::SkinRelax::new(&model.skin.mesh);
+    let mut qualities = Vec::with_capacity(per);
     for (k, f) in frames.iter().enumerate() {
         let world = f.pose.world(model);
         let lift = DAffine3::from_translation(-travel(k));
@@ -198,8 +199,9 @@ pub fn walk(
             let shapes = model.muscle_shapes(&world);
             let start = Instant::now();
             let mut skin = weights.deform(model, &world, &shapes);
-            relax.mend(&check, &mut skin, &[]);
+            let mended = relax.mend(&check, &mut skin, &[]);
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
+            qualities.push(mended.quality);
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
             clip.muscles.push(
@@ -239,18 +241,14 @@ pub fn walk(
     let rises = (0..n)
         .filter(|&i| withers[i] > withers[(i + n - 1) % n] && withers[i] >= withers[(i + 1) % n])
         .count();
-    let skin_quality = clip
-        .skin
+    let skin_quality = qualities
         .iter()
         .enumerate()
-        .map(|(frame, skin)| {
-            let q = check.of(skin);
-            WorstFrame {
-                frame,
-                torn_edges: q.torn_edges,
-                new_folds: q.new_folds,
-                max_edge_ratio: q.max_edge_ratio,
-            }
+        .map(|(frame, q)| WorstFrame {
+            frame,
+            torn_edges: q.torn_edges,
+            new_folds: q.new_folds,
+            max_edge_ratio: q.max_edge_ratio,
         })
         .max_by_key(|w| (w.torn_edges + w.new_folds, std::cmp::Reverse(w.frame)))
         .unwrap_or_default();

@@ -145,18 +145,22 @@ pub fn from_aligned(
 }
 
 /// Morphs the skin of `m` (a component morph of `canonical`) with the zone interpolants
-/// `rbf` (§4): the model gets the morphed skin, and its marker vertices their places on it.
-pub fn morph_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph) -> Result<(), skin::SkinError> {
+/// `rbf` (§4), mended where it tears ([`skin_relax`]): the model gets the morphed skin, and
+/// its marker vertices their places on it. Returns what the mend did and found.
+pub fn morph_skin(
+    rbf: &skin::SkinRbf,
+    m: &mut ComponentMorph,
+) -> Result<skin_relax::Mended, skin::SkinError> {
     let targets = skin::Targets::of(&m.model, &m.markers);
     let mut positions = rbf.morph(&targets)?;
-    rbf.mend(&mut positions);
+    let mended = rbf.mend(&mut positions);
     for k in &mut m.model.markers {
         if let Some(p) = positions.get(k.vertex as usize) {
             k.position = *p;
         }
     }
     m.model.skin = skin::skin_mesh(rbf.canonical_skin(), positions);
-    Ok(())
+    Ok(mended)
 }
 
 /// The component morph on a complete marker set already in the world frame; the limbs

@@ -181,7 +181,8 @@ pub struct SkinRbf {
     marker_rest: Vec<DVec3>,
     /// Zone shares of each marker vertex.
     marker_zone: Vec<Vec<(usize, f64)>>,
-    /// The canonical skin's edges for [`SkinRbf::skin_quality`], measured on first use.
+    /// The canonical skin's edges for [`SkinRbf::mend`] (and its quality check), measured
+    /// on first use.
     check: std::sync::OnceLock<crate::morph::skin_quality::SkinCheck>,
     /// The canonical skin's neighbourhoods for [`SkinRbf::mend`], built on first use.
     relax: std::sync::OnceLock<crate::morph::skin_relax::SkinRelax>,
@@ -324,14 +325,6 @@ impl SkinRbf {
                 .map(|m| m.vertex as usize)
                 .collect(),
         })
-    }
-
-    /// Whether a morphed skin (`positions`, the canonical's vertex order) is whole, against
-    /// the canonical's skin; its edges are measured once per canonical, not per morph.
-    pub fn skin_quality(&self, positions: &[DVec3]) -> crate::morph::skin_quality::SkinQuality {
-        self.check
-            .get_or_init(|| crate::morph::skin_quality::SkinCheck::new(&self.skin.mesh))
-            .of(positions)
     }
 
     /// Mends a morphed or posed skin (`positions`, the canonical's vertex order) where it

@@ -92,33 +92,19 @@ impl SkinCheck {
         }
     }
 
-    /// The rest skin's interior edges and their rest lengths.
-    pub fn rest_edges(&self) -> impl Iterator<Item = ([u32; 2], f64)> + '_ {
-        self.edges.iter().map(|e| (e.ends, e.length))
-    }
-
-    /// The vertices of every edge whose length ratio over the median is beyond `spread`
-    /// (either way) and, with `folds`, of every new fold; and the median ratio: where a
-    /// skin is torn, or about to be.
-    pub fn suspects(&self, positions: &[DVec3], spread: f64, folds: bool) -> (Vec<u32>, f64) {
+    /// One pass over the edges of `positions` (same vertex order as the rest skin; another
+    /// count finds nothing): their [`SkinQuality`], and the vertices of every edge whose
+    /// length ratio over the median is beyond `spread` either way and, with `folds`, of
+    /// every new fold: where a skin is torn, or about to be.
+    pub fn inspect(&self, positions: &[DVec3], spread: f64, folds: bool) -> Inspection {
+        let mut seen = Inspection {
+            quality: SkinQuality::default(),
+            suspects: Vec::new(),
+            median_ratio: 1.0,
+        };
         if positions.len() != self.vertices || self.edges.is_empty() {
-            return (Vec::new(), 1.0);
+            return seen;
         }
-        let (ratios, median) = self.ratios(positions);
-        let mut out = Vec::new();
-        for (e, r) in self.edges.iter().zip(&ratios) {
-            let rel = r / median;
-            let bad = !(rel.is_finite() && rel > 0.0 && rel.max(1.0 / rel) <= spread);
-            if bad || (folds && !e.folded && folded(positions, &self.triangles, e.faces)) {
-                out.extend(e.ends);
-            }
-        }
-        out.sort_unstable();
-        out.dedup();
-        (out, median)
-    }
-
-    fn ratios(&self, positions: &[DVec3]) -> (Vec<f64>, f64) {
         let ratios: Vec<f64> = self
             .edges
             .iter()
@@ -128,41 +114,52 @@ impl SkinCheck {
             })
             .collect();
         let mut finite: Vec<f64> = ratios.iter().copied().filter(|r| r.is_finite()).collect();
-        let median = if finite.is_empty() {
-            1.0
-        } else {
+        if !finite.is_empty() {
             let mid = finite.len() / 2;
-            *finite.select_nth_unstable_by(mid, f64::total_cmp).1
+            seen.median_ratio = *finite.select_nth_unstable_by(mid, f64::total_cmp).1;
         }
-        .max(1e-12);
-        (ratios, median)
+        seen.median_ratio = seen.median_ratio.max(1e-12);
+        let q = &mut seen.quality;
+        for (e, r) in self.edges.iter().zip(&ratios) {
+            let rel = r / seen.median_ratio;
+            let edge_spread = if rel.is_finite() && rel > 0.0 {
+                rel.max(1.0 / rel)
+            } else {
+                f64::INFINITY
+            };
+            if edge_spread > TEAR_RATIO {
+                q.torn_edges += 1;
+            }
+            q.max_edge_ratio = q.max_edge_ratio.max(edge_spread);
+            let new_fold = !e.folded && folded(positions, &self.triangles, e.faces);
+            if new_fold {
+                q.new_folds += 1;
+            }
+            if edge_spread > spread || (folds && new_fold) {
+                seen.suspects.extend(e.ends);
+            }
+        }
+        seen.suspects.sort_unstable();
+        seen.suspects.dedup();
+        seen
     }
 
     /// [`SkinQuality`] of `positions` (same vertex order as the rest skin; another count
     /// gives the default, nothing measured).
     pub fn of(&self, positions: &[DVec3]) -> SkinQuality {
-        if positions.len() != self.vertices || self.edges.is_empty() {
-            return SkinQuality::default();
-        }
-        let (ratios, median) = self.ratios(positions);
-        let mut q = SkinQuality::default();
-        for (e, r) in self.edges.iter().zip(&ratios) {
-            let rel = r / median;
-            let spread = if rel.is_finite() && rel > 0.0 {
-                rel.max(1.0 / rel)
-            } else {
-                f64::INFINITY
-            };
-            if spread > TEAR_RATIO {
-                q.torn_edges += 1;
-            }
-            q.max_edge_ratio = q.max_edge_ratio.max(spread);
-            if !e.folded && folded(positions, &self.triangles, e.faces) {
-                q.new_folds += 1;
-            }
-        }
-        q
+        self.inspect(positions, f64::INFINITY, false).quality
     }
+}
+
+/// What [`SkinCheck::inspect`] found in a skin.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Inspection {
+    /// Torn edges and new folds.
+    pub quality: SkinQuality,
+    /// Vertices of the suspect edges and folds, sorted, once each.
+    pub suspects: Vec<u32>,
+    /// The median edge length ratio to the rest skin's: the body's own change of scale.
+    pub median_ratio: f64,
 }
 
 #[cfg(test)]

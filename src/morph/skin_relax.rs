@@ -1,14 +1,14 @@
 //! Mending a skin where it tears: the inside of a bent knee is squashed and its outside
 //! stretched, an armpit is pinched between the chest and a swung limb, beyond what skin
-//! does. Where [`SkinCheck::suspects`] finds such edges, the skin around them (a few rings
+//! does. Where [`SkinCheck::inspect`] finds such edges, the skin around them (a few rings
 //! of neighbours) is relaxed as rigidly as possible towards the canonical's own edges
 //! (Sorkine and Alexa, "As-rigid-as-possible surface modeling", 2007): each vertex takes a
 //! rotation that best maps its rest ring to its present one, and moves to where its
 //! neighbours' rotated rest edges put it. The compression is spread over the region
-//! instead of crushing a few edges; the region's rim and the marker vertices stay put, so
-//! the shape around and every measured point are kept.
+//! instead of crushing a few edges; the region's rim stays put, so the shape around is
+//! kept (and so do vertices the caller pins, such as markers pinned to measured points).
 
-use super::skin_quality::{SkinCheck, TEAR_RATIO};
+use super::skin_quality::{SkinCheck, SkinQuality, TEAR_RATIO};
 use crate::geometry::TriMesh;
 use glam::{DMat3, DQuat, DVec3};
 use rayon::prelude::*;
@@ -44,6 +44,8 @@ pub struct Mended {
     pub relaxed: usize,
     /// Rounds run.
     pub rounds: usize,
+    /// The skin's quality when it was done (as [`SkinCheck::of`] would measure it).
+    pub quality: SkinQuality,
 }
 
 /// The rest skin's neighbourhoods, built once per canonical.
@@ -102,46 +104,46 @@ impl SkinRelax {
                 faces_of[v as usize].push(f as u32);
             }
         }
-        let rest_normals = faces_of
-            .iter()
-            .map(|f| vertex_normal(&rest.positions, &rest.triangles, f))
-            .collect();
         SkinRelax {
             rest: rest.positions.clone(),
             neighbours: rest.vertex_neighbours(),
             faces_of,
             triangles: rest.triangles.clone(),
-            rest_normals,
+            rest_normals: rest.vertex_normals(),
         }
     }
 
     /// Mends `positions` (the rest skin's vertex order) where `check` finds suspect edges
     /// or new folds; vertices flagged in `pinned` never move.
     pub fn mend(&self, check: &SkinCheck, positions: &mut [DVec3], pinned: &[bool]) -> Mended {
-        let mut done = Mended::default();
-        if positions.len() != self.rest.len() {
-            return done;
-        }
-        for (round, rings) in RINGS.into_iter().enumerate() {
-            // The last, widest round only where an edge is still torn: a crease the rigid
-            // relaxation keeps folded would only grow the region.
-            let last = round + 1 == RINGS.len();
-            let (spread, folds) = if last {
+        // What round `k` looks for: the last, widest round only where an edge is still
+        // torn (a crease the rigid relaxation keeps folded would only grow the region).
+        let looks_for = |k: usize| {
+            if k + 1 >= RINGS.len() {
                 (TEAR_RATIO, false)
             } else {
                 (SUSPECT_SPREAD, true)
-            };
-            let (suspects, scale) = check.suspects(positions, spread, folds);
-            if round == 0 {
-                done.suspects = suspects.len();
             }
-            if suspects.is_empty() || (round > 0 && check.of(positions).whole()) {
-                break;
+        };
+        let (spread, folds) = looks_for(0);
+        let mut seen = check.inspect(positions, spread, folds);
+        let mut done = Mended {
+            suspects: seen.suspects.len(),
+            ..Mended::default()
+        };
+        if positions.len() == self.rest.len() {
+            for (round, rings) in RINGS.into_iter().enumerate() {
+                if seen.suspects.is_empty() || (round > 0 && seen.quality.whole()) {
+                    break;
+                }
+                let region = self.grow(&seen.suspects, rings);
+                done.relaxed += self.relax(positions, &region, pinned, seen.median_ratio, rings);
+                done.rounds += 1;
+                let (spread, folds) = looks_for(round + 1);
+                seen = check.inspect(positions, spread, folds);
             }
-            let region = self.grow(&suspects, rings);
-            done.relaxed += self.relax(positions, &region, pinned, scale, rings);
-            done.rounds += 1;
         }
+        done.quality = seen.quality;
         done
     }
 
@@ -322,7 +324,12 @@ mod tests {
         let mut p: Vec<DVec3> = rest.positions.iter().map(|x| *x * 0.8).collect();
         let before = p.clone();
         let done = SkinRelax::new(rest).mend(&SkinCheck::new(rest), &mut p, &[]);
-        assert_eq!(done, Mended::default());
+        assert_eq!(
+            (done.suspects, done.relaxed, done.rounds),
+            (0, 0, 0),
+            "{done:?}"
+        );
+        assert!(done.quality.whole(), "{done:?}");
         assert_eq!(p, before);
     }
 }
