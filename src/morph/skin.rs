@@ -8,7 +8,7 @@
 //! the leave-one-out report's included, costs a back-substitution and an evaluation.
 
 use crate::model::{Canonical, SkinMesh};
-use crate::rbf::{Kernel, RbfError, RbfSystem};
+use crate::rbf::{Kernel, Precision, RbfError, RbfSystem};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -379,7 +379,10 @@ impl SkinRbf {
         })
     }
 
-    /// The morphed skin's vertex positions, in the canonical's vertex order.
+    /// The morphed skin's vertex positions, in the canonical's vertex order. The kernel
+    /// values are taken in single precision: a displacement is then within 3e-7·Σ|c_i| of
+    /// the exact one (under a micrometre on a horse, whose Σ|c_i| is at most about 25 m
+    /// per zone), at half the cost.
     pub fn morph(&self, t: &Targets) -> Result<Vec<DVec3>, SkinError> {
         self.check(t)?;
         let mut out = self.rest.clone();
@@ -389,7 +392,7 @@ impl SkinRbf {
             .map(|z| {
                 let rbf = self.solve(z, t)?;
                 let pts: Vec<DVec3> = z.vertices.iter().map(|&v| self.rest[v as usize]).collect();
-                Ok((z.zone, rbf.evaluate(&pts)))
+                Ok((z.zone, rbf.evaluate_with(&pts, Precision::Single)))
             })
             .collect::<Result<_, SkinError>>()?;
         for (z, d) in parts {

@@ -11,6 +11,7 @@
 mod eval;
 mod kernel;
 
+pub use eval::Precision;
 pub use kernel::{KERNEL_NAMES, Kernel};
 
 use faer::linalg::solvers::Solve;
@@ -382,7 +383,15 @@ impl Rbf {
 
     /// [`Rbf::evaluate`] into `out` (same length as `points`).
     pub fn evaluate_into(&self, points: &[DVec3], out: &mut [DVec3]) {
-        eval::evaluate(self, points, out);
+        eval::evaluate(self, points, out, Precision::Double);
+    }
+
+    /// The values at `points` with the kernel values in the given precision: single is
+    /// about twice as fast and within 3e-7·Σ|c_i| (see [`Precision`]).
+    pub fn evaluate_with(&self, points: &[DVec3], precision: Precision) -> Vec<DVec3> {
+        let mut out = vec![DVec3::ZERO; points.len()];
+        eval::evaluate(self, points, &mut out, precision);
+        out
     }
 
     /// The kernel weights c_i, one per centre.

@@ -216,3 +216,30 @@ fn linear_map_matches_solve_and_evaluate() {
         }
     }
 }
+
+#[test]
+fn single_precision_is_within_its_bound_of_double() {
+    // Far from the origin, as a digitizer frame in millimetres would put the points.
+    let offset = DVec3::new(1200.0, -800.0, 450.0);
+    let c: Vec<DVec3> = cloud(300, 7).iter().map(|p| *p + offset).collect();
+    let v: Vec<DVec3> = c.iter().map(|p| field(*p - offset)).collect();
+    let pts: Vec<DVec3> = cloud(2000, 8).iter().map(|p| *p + offset).collect();
+    for k in KERNELS {
+        let r = Rbf::fit(&c, &v, k, true).unwrap();
+        let bound = 3e-7
+            * r.weights()
+                .iter()
+                .map(|w| w.abs().max_element())
+                .sum::<f64>();
+        let exact = r.evaluate(&pts);
+        let single = r.evaluate_with(&pts, Precision::Single);
+        let worst = exact
+            .iter()
+            .zip(&single)
+            .map(|(a, b)| (*a - *b).abs().max_element())
+            .fold(0.0, f64::max);
+        assert!(worst <= bound, "{k:?}: {worst:e} beyond {bound:e}");
+        // Not the same code path in disguise: single precision does differ.
+        assert!(worst > 0.0, "{k:?}");
+    }
+}
