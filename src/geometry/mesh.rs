@@ -141,17 +141,19 @@ impl TriMesh {
     /// and the two triangles, sorted by vertices: what a check of the angle across an edge
     /// or of its length needs.
     pub fn interior_edges(&self) -> Vec<([u32; 2], [u32; 2])> {
-        let mut half: Vec<([u32; 2], u32)> = Vec::with_capacity(self.triangles.len() * 3);
+        use rayon::prelude::*;
+        // Each half edge as (lower << 32 | higher, triangle): one integer key sorts fast.
+        let mut half: Vec<(u64, u32)> = Vec::with_capacity(self.triangles.len() * 3);
         for (k, t) in self.triangles.iter().enumerate() {
             for e in 0..3 {
                 let (a, b) = (t[e], t[(e + 1) % 3]);
-                half.push(([a.min(b), a.max(b)], k as u32));
+                half.push(((u64::from(a.min(b)) << 32) | u64::from(a.max(b)), k as u32));
             }
         }
-        half.sort_unstable();
+        half.par_sort_unstable();
         half.chunk_by(|x, y| x.0 == y.0)
             .filter_map(|run| match run {
-                [(e, f0), (_, f1)] => Some((*e, [*f0, *f1])),
+                [(e, f0), (_, f1)] => Some(([(*e >> 32) as u32, *e as u32], [*f0, *f1])),
                 _ => None,
             })
             .collect()
