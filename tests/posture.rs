@@ -206,6 +206,40 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
             "{l} {a} {r} {b}"
         );
     }
+
+    // `canter animate` walks the rest state: the head turned at the barn does not walk
+    // along, and the walk's model is rest.glb.
+    let o = canter(
+        dir.path(),
+        &[
+            "animate",
+            "m/morphed.glb",
+            "--cycles",
+            "1",
+            "--out",
+            "walk.glb",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let turned = s["rest"]["joints"].as_array().unwrap();
+    let skull = turned.iter().find(|j| j["segment"] == "skull");
+    assert!(
+        skull.is_some_and(|j| j["degrees"].as_f64().unwrap() > 10.0),
+        "{}",
+        s["rest"]
+    );
+    let walk = load("walk.glb");
+    let far = |a: &[DVec3], b: &[DVec3]| {
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| p.distance(*q))
+            .fold(0.0, f64::max)
+    };
+    assert!(far(&joints(&walk), &joints(&rest)) < 1e-3);
+    let worst = far(&walk.skin.mesh.positions, &rest.skin.mesh.positions);
+    assert!(worst < 1e-3, "the walk's skin is {worst} m from rest.glb's");
 }
 
 #[test]

@@ -1,29 +1,27 @@
-//! Rest-state normalisation (§5.2): a captured horse stands however it stood; before it is
-//! animated its limb joints are brought to the canonical's standing angles, keeping its
-//! conformation (segment lengths, bone, muscle and tissue shapes), and it is set back on
-//! the ground. The paper did this semi-automatically; here every limb joint of the walk
-//! (and the scapula on the thorax) is matched in the sagittal plane, which is where a
-//! standing posture differs; the spine, neck and head keep the animal's own carriage.
+//! Rest-state normalisation (§5.2, §7): a captured horse stands however it stood; before
+//! it is animated it is brought to its rest state ([`crate::morph::rest`], the same as a
+//! morph's `rest.glb`): every joint at the canonical's angle, its conformation kept
+//! (segment lengths, bone, muscle and tissue shapes), on the ground, the skin morphed anew
+//! from the components. A head turned or a hind leg resting when the horse was measured
+//! does not walk with it.
 
-use super::gait::{JOINTS, Limb};
-use super::pose::{Pose, baked};
-use super::weights::SkinWeights;
 use crate::model::Canonical;
-use glam::{DAffine3, DVec3};
+use crate::morph::skin::{SkinError, SkinRbf};
+use glam::DQuat;
 
 /// One joint brought to the canonical's standing angle.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct JointChange {
     /// The distal segment turned.
     pub segment: String,
-    /// How far it was turned, degrees (positive: forward).
+    /// How far it was turned, degrees (the angle of the turn, about whatever axis).
     pub degrees: f64,
 }
 
 /// What normalisation did.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct RestChange {
-    /// Every joint turned, proximal to distal.
+    /// Every joint turned by more than [`TURNED_DEG`], proximal to distal.
     pub joints: Vec<JointChange>,
     /// The largest turn, degrees.
     pub max_degrees: f64,
@@ -31,143 +29,105 @@ pub struct RestChange {
     pub lowered_m: f64,
 }
 
-/// Sagittal angle of a segment's axis (its frame's z), radians: 0 straight down, positive
-/// pointing forward (+Z).
-fn sagittal(frame: &DAffine3) -> f64 {
-    let d = frame.matrix3.z_axis;
-    d.z.atan2(-d.y)
-}
+/// A joint turned by less than this, degrees, is not listed in [`RestChange::joints`].
+pub const TURNED_DEG: f64 = 0.1;
 
-/// The segments normalisation turns: the scapulae, then each walk joint's segments.
-fn limb_segments(model: &Canonical) -> Vec<usize> {
-    let mut out = Vec::new();
-    for side in ["l_", "r_"] {
-        out.extend(model.segment(&format!("{side}scapula")));
-        for j in &JOINTS {
-            for (name, _) in j.segments {
-                out.extend(model.segment(&format!("{side}{name}")));
-            }
-        }
-    }
-    out
-}
-
-/// Lowest point of each hoof bone at `world` (the hooves' ground contact). Unlike the
-/// walk's fixed ground point it does not depend on the pose the model was captured in.
-fn lowest_hoof(model: &Canonical, world: &[DAffine3]) -> f64 {
-    Limb::ALL
-        .iter()
-        .filter_map(|l| model.segment(&l.hoof_segment()))
-        .flat_map(|s| {
-            model
-                .bones
-                .iter()
-                .filter(move |b| b.segment == s)
-                .flat_map(move |b| {
-                    b.mesh
-                        .positions
-                        .iter()
-                        .map(move |p| world[s].transform_point3(*p).y)
-                })
-        })
-        .fold(f64::INFINITY, f64::min)
-}
-
-/// `model` (a morph of `canonical`, with `weights` built for it) with its limb joints at
-/// the canonical's standing angles and its hooves on the ground; the skin follows by the
-/// same interpolation as any pose.
+/// `model` (a morph of `canonical`, `rbf` the canonical's skin interpolants) in its rest
+/// state, ready to animate, and what changed.
 pub fn normalise(
     model: &Canonical,
     canonical: &Canonical,
-    weights: &SkinWeights,
-) -> (Canonical, RestChange) {
-    let mut pose = Pose::rest(model);
-    let mut joints = Vec::new();
-    for s in limb_segments(model) {
-        let seg = &model.segments[s];
-        let (Some(p), Some(c)) = (seg.parent, canonical.segment(&seg.name)) else {
-            continue;
+    rbf: &SkinRbf,
+) -> Result<(Canonical, RestChange), SkinError> {
+    let rested = crate::morph::rest::rest_model(canonical, rbf, model)?;
+    let local = |m: &Canonical, i: usize| {
+        let s = &m.segments[i];
+        let frame = match s.parent {
+            Some(_) => &s.parent_from_segment,
+            None => &s.world_from_segment,
         };
-        let Some(cp) = canonical.segments[c].parent else {
-            continue;
-        };
-        let relative = |m: &Canonical, i: usize, parent: usize| {
-            sagittal(&m.segments[i].world_from_segment)
-                - sagittal(&m.segments[parent].world_from_segment)
-        };
-        let delta = relative(canonical, c, cp) - relative(model, s, p);
-        if delta.abs() < 1e-9 {
-            continue;
-        }
-        // Turning about world +X by φ changes the sagittal angle by −φ.
-        pose.turn(model, s, DVec3::X, -delta);
-        joints.push(JointChange {
-            segment: seg.name.clone(),
-            degrees: delta.to_degrees(),
-        });
-    }
-    // On the ground as the canonical stands on it (its hoof bones' lowest points).
-    let lowered = lowest_hoof(model, &pose.world(model))
-        - lowest_hoof(canonical, &canonical.rest_transforms());
-    if lowered.is_finite() {
-        pose.body = DAffine3::from_translation(DVec3::new(0.0, -lowered, 0.0));
-    }
-    let world = pose.world(model);
-    let shapes = model.muscle_shapes(&world);
-    let skin = weights.deform(model, &world, &shapes);
-    let max_degrees = joints.iter().map(|j| j.degrees.abs()).fold(0.0, f64::max);
-    (
-        baked(model, &world, skin),
+        DQuat::from_mat3(&frame.matrix3).normalize()
+    };
+    let joints: Vec<JointChange> = (0..model.segments.len().min(rested.segments.len()))
+        .filter_map(|i| {
+            let degrees = local(model, i)
+                .angle_between(local(&rested, i))
+                .to_degrees();
+            (degrees > TURNED_DEG).then(|| JointChange {
+                segment: model.segments[i].name.clone(),
+                degrees,
+            })
+        })
+        .collect();
+    let ground = |m: &Canonical| m.lowest_hoof(&m.rest_transforms());
+    let lowered = ground(model) - ground(&rested);
+    let max_degrees = joints.iter().map(|j| j.degrees).fold(0.0, f64::max);
+    Ok((
+        rested,
         RestChange {
             joints,
             max_degrees,
             lowered_m: if lowered.is_finite() { lowered } else { 0.0 },
         },
-    )
+    ))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::anim::pose::{Pose, baked};
     use crate::morph::skin::SkinOptions;
+    use glam::{DAffine3, DVec3};
 
     #[test]
     fn a_horse_standing_otherwise_is_brought_back_to_the_canonical_stance() {
         let canonical = crate::glb::test_canonical();
-        let options = SkinOptions::paper(canonical);
+        let rbf = SkinRbf::new(canonical, SkinOptions::paper(canonical)).unwrap();
         let weights = crate::anim::weights::test_weights();
-        // The canonical standing camped under in front and with a flexed hind fetlock.
+        // The canonical camped under in front, a hind fetlock flexed, the head turned
+        // (which the walk would otherwise carry along), lifted off the ground.
         let mut pose = Pose::rest(canonical);
         pose.flex(canonical, canonical.segment("l_humerus").unwrap(), 0.15);
         pose.flex(canonical, canonical.segment("r_hind_p1").unwrap(), -0.2);
+        pose.turn(
+            canonical,
+            canonical.segment("skull").unwrap(),
+            DVec3::Y,
+            0.5,
+        );
         pose.body = DAffine3::from_translation(DVec3::new(0.0, 0.05, 0.0));
         let world = pose.world(canonical);
         let shapes = canonical.muscle_shapes(&world);
         let skin = weights.deform(canonical, &world, &shapes);
         let captured = baked(canonical, &world, skin);
 
-        let captured_weights = SkinWeights::new(&captured, options).unwrap();
-        let (rested, change) = normalise(&captured, canonical, &captured_weights);
-        assert!(change.max_degrees > 5.0, "{change:?}");
+        let (rested, change) = normalise(&captured, canonical, &rbf).unwrap();
+        let turned: Vec<&str> = change.joints.iter().map(|j| j.segment.as_str()).collect();
+        for s in ["l_humerus", "r_hind_p1", "skull"] {
+            assert!(turned.contains(&s), "{s} not turned back: {turned:?}");
+        }
+        let skull = change.joints.iter().find(|j| j.segment == "skull").unwrap();
+        assert!(
+            (skull.degrees - 0.5f64.to_degrees()).abs() < 0.5,
+            "{skull:?}"
+        );
+        assert!((change.lowered_m - 0.05).abs() < 1e-3, "{change:?}");
         for (a, b) in rested.segments.iter().zip(&canonical.segments) {
             let d = a
                 .world_from_segment
                 .translation
                 .distance(b.world_from_segment.translation);
-            assert!(d < 2e-3, "{} is {d} m from the canonical's", a.name);
+            assert!(d < 1e-6, "{} is {d} m from the canonical's", a.name);
         }
-        let rms = (rested
+        // The canonical's own components give back its own skin.
+        let worst = rested
             .skin
             .mesh
             .positions
             .iter()
             .zip(&canonical.skin.mesh.positions)
-            .map(|(a, b)| a.distance_squared(*b))
-            .sum::<f64>()
-            / canonical.skin.mesh.positions.len() as f64)
-            .sqrt();
-        assert!(rms < 2e-3, "skin r.m.s. {rms} m from the canonical's");
-        let ground = lowest_hoof(canonical, &canonical.rest_transforms());
-        assert!((lowest_hoof(&rested, &rested.rest_transforms()) - ground).abs() < 1e-9);
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-4, "skin up to {worst} m from the canonical's");
     }
 }

@@ -34,7 +34,7 @@ pub struct AnimateArgs {
     /// canonical/horse.glb).
     #[arg(long)]
     pub canonical: Option<PathBuf>,
-    /// Walk from the pose the model stands in, without rest-state normalisation.
+    /// Walk from the pose the model stands in, without bringing it to its rest state.
     #[arg(long)]
     pub no_normalise: bool,
     /// Print the summary as JSON.
@@ -64,7 +64,7 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     } else {
         let canonical = paths::load_model(&paths::canonical_model(args.canonical.as_deref()))?;
         let (m, change) =
-            crate::export::gltf::normalised(&model, &canonical, options).with_context(cannot)?;
+            crate::export::gltf::normalised(&model, &canonical).with_context(cannot)?;
         (m, Some(change))
     };
     let mut animation =
@@ -114,7 +114,7 @@ fn print_summary(
         };
         writeln!(
             out,
-            "  rest state: {} limb joints brought to the canonical's standing angles (largest turn {:.1}°), {way} {mm:.0} mm onto the ground",
+            "  rest state: {} joints brought to the canonical's standing angles (largest turn {:.1}°), {way} {mm:.0} mm onto the ground",
             r.joints.len(),
             r.max_degrees,
         )?;

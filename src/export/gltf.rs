@@ -18,7 +18,7 @@ use crate::anim::rest::RestChange;
 use crate::anim::walk::{FootSlip, Walk, WalkError, foot_slip};
 use crate::glb::Clip;
 use crate::model::Canonical;
-use crate::morph::skin::{SkinError, SkinOptions};
+use crate::morph::skin::{SkinError, SkinOptions, SkinRbf};
 use glam::{DAffine3, DVec3};
 use std::time::Instant;
 
@@ -124,18 +124,17 @@ fn median(mut v: Vec<f64>) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
-/// `model` brought to `canonical`'s standing pose (§5.2 rest-state normalisation), ready
-/// to animate, and what changed.
+/// `model` brought to its rest state (§5.2, §7: `canonical`'s standing pose with the
+/// model's own conformation, as a morph's `rest.glb`), ready to animate, and what changed.
 pub fn normalised(
     model: &Canonical,
     canonical: &Canonical,
-    options: SkinOptions,
 ) -> Result<(Canonical, RestChange), AnimateError> {
     if model.skin.mesh.positions.is_empty() {
         return Err(AnimateError::NoSkin);
     }
-    let weights = SkinWeights::new(model, options)?;
-    Ok(crate::anim::rest::normalise(model, canonical, &weights))
+    let rbf = SkinRbf::new(canonical, SkinOptions::paper(canonical))?;
+    Ok(crate::anim::rest::normalise(model, canonical, &rbf)?)
 }
 
 /// Walks `model` for `cycles` strides at `fps` (§5.2): poses from [`Walk`], the skin from
