@@ -11,7 +11,8 @@ use crate::capture::worker::{Job, Worker};
 use crate::model::Canonical;
 use crate::report::Input;
 use crate::tui::view::{
-    CaptureView, DiagramPoint, Mode as ViewMode, PointKind, ReportPanel, Row, RowState, SourcePanel,
+    CaptureView, DiagramPoint, DiagramSide, Mode as ViewMode, PointKind, ReportPanel, Row,
+    RowState, SourcePanel,
 };
 use anyhow::Context;
 use glam::DVec3;
@@ -910,6 +911,11 @@ impl App {
                 })
                 .unwrap_or_default(),
         };
+        let side = self
+            .canonical
+            .markers
+            .get(s.current)
+            .map_or(DiagramSide::Left, |m| DiagramSide::of(&m.id));
         let diagram = match s.mode {
             Mode::Markers => self
                 .canonical
@@ -928,6 +934,7 @@ impl App {
                 .map(|(i, m, p)| DiagramPoint {
                     z: p.z,
                     y: p.y,
+                    far: side.far(&m.id),
                     kind: if i == s.current {
                         PointKind::Current
                     } else if self.flagged.contains(&m.id) {
@@ -963,6 +970,7 @@ impl App {
             description,
             role,
             diagram,
+            diagram_side: side,
             source: SourcePanel {
                 name: self.device.clone(),
                 tip_mm: tip,

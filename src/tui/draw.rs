@@ -17,7 +17,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Points};
 use ratatui::widgets::{Block, Borders, Clear, Padding, Paragraph, Wrap};
 
-use super::view::{CaptureView, DiagramPoint, Mode, PointKind, Row, RowState};
+use super::view::{CaptureView, DiagramPoint, DiagramSide, Mode, PointKind, Row, RowState};
 
 /// Below this the screen is replaced by a "terminal too small" line.
 const MIN_WIDTH: u16 = 40;
@@ -238,7 +238,7 @@ fn draw_two_columns(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme
         Layout::vertical([Constraint::Length(entry_h), Constraint::Min(0)]).areas(left);
     section(frame, entry_a, entry_title(view), entry, th);
     match view.mode {
-        Mode::Markers => draw_diagram(frame, main_a, &view.diagram, th),
+        Mode::Markers => draw_diagram(frame, main_a, &view.diagram, view.diagram_side, th),
         Mode::Tape => draw_tape_list(frame, main_a, view, th),
     }
 
@@ -606,9 +606,27 @@ fn draw_tape_list(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme) 
 /// braille dots; consecutive points (the protocol's order runs along the head, the spine and
 /// down each limb) closer than 30 cm are joined by faint lines so the stick figure reads as
 /// a horse; taken, flagged and current points are symbols on top.
-fn draw_diagram(frame: &mut Frame, area: Rect, points: &[DiagramPoint], th: Theme) {
+fn draw_diagram(
+    frame: &mut Frame,
+    area: Rect,
+    points: &[DiagramPoint],
+    side: DiagramSide,
+    th: Theme,
+) {
     // The legend on the right of the title, as much of it as fits.
-    let title = " Side view, head left ";
+    let title = match side {
+        DiagramSide::Left => " Left side, head left ",
+        DiagramSide::Right => " Right side, head right ",
+    };
+    // Across the diagram: the head on the left seen from the left, on the right from the
+    // right.
+    let across = |p: &DiagramPoint| match side {
+        DiagramSide::Left => -p.z,
+        DiagramSide::Right => p.z,
+    };
+    // Far-side points are faint dots unless they are the current or a flagged one.
+    let symbol =
+        |p: &DiagramPoint| p.kind == PointKind::Current || p.kind == PointKind::Flagged || !p.far;
     let mut legend = vec![
         Span::styled(SYM_CURRENT, th.current()),
         Span::raw(" now "),
@@ -639,11 +657,11 @@ fn draw_diagram(frame: &mut Frame, area: Rect, points: &[DiagramPoint], th: Them
         );
         return;
     }
-    // Bounds from the points, x = -z so the head is on the left.
+    // Bounds from the points.
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for p in points {
-        x0 = x0.min(-p.z);
-        x1 = x1.max(-p.z);
+        x0 = x0.min(across(p));
+        x1 = x1.max(across(p));
         y0 = y0.min(p.y);
         y1 = y1.max(p.y);
     }
@@ -659,11 +677,11 @@ fn draw_diagram(frame: &mut Frame, area: Rect, points: &[DiagramPoint], th: Them
 
     let todo: Vec<(f64, f64)> = points
         .iter()
-        .filter(|p| p.kind == PointKind::Todo)
-        .map(|p| (-p.z, p.y))
+        .filter(|p| p.kind == PointKind::Todo || !symbol(p))
+        .map(|p| (across(p), p.y))
         .collect();
     let faint = th.canvas(Color::DarkGray);
-    let pts: Vec<(f64, f64)> = points.iter().map(|p| (-p.z, p.y)).collect();
+    let pts: Vec<(f64, f64)> = points.iter().map(|p| (across(p), p.y)).collect();
     let canvas = Canvas::default()
         .block(block)
         .marker(Marker::Braille)
@@ -694,8 +712,8 @@ fn draw_diagram(frame: &mut Frame, area: Rect, points: &[DiagramPoint], th: Them
         (PointKind::Current, SYM_CURRENT, th.current()),
     ];
     for (kind, sym, style) in order {
-        for p in points.iter().filter(|p| p.kind == kind) {
-            if let Some((x, y)) = cell_of(inner, xb, yb, -p.z, p.y) {
+        for p in points.iter().filter(|p| p.kind == kind && symbol(p)) {
+            if let Some((x, y)) = cell_of(inner, xb, yb, across(p), p.y) {
                 put(buf, x, y, sym, style);
             }
         }
@@ -981,6 +999,9 @@ mod tests {
             .iter()
             .position(|r| r.state == RowState::Todo)
             .unwrap_or(rows.len());
+        let side = rows
+            .get(current)
+            .map_or(DiagramSide::Left, |r| DiagramSide::of(&r.id));
         let diagram = rows
             .iter()
             .enumerate()
@@ -995,7 +1016,12 @@ mod tests {
                 } else {
                     PointKind::Todo
                 };
-                Some(DiagramPoint { z: *z, y: *y, kind })
+                Some(DiagramPoint {
+                    z: *z,
+                    y: *y,
+                    kind,
+                    far: side.far(&r.id),
+                })
             })
             .collect();
         let m = protocol.get(current);
@@ -1006,6 +1032,7 @@ mod tests {
             description: m.map(|m| m.landmark.clone()).unwrap_or_default(),
             role: m.map(|m| m.role.clone()).unwrap_or_default(),
             diagram,
+            diagram_side: side,
             source: SourcePanel {
                 name: "MicroScribe 3DX on /dev/ttyUSB0".into(),
                 tip_mm: Some([412.3, -88.1, 1520.6]),
@@ -1070,6 +1097,7 @@ mod tests {
             description: t.definition.clone(),
             role: format!("{} · {}", t.kind, t.instrument),
             diagram: Vec::new(),
+            diagram_side: DiagramSide::Left,
             source: SourcePanel {
                 name: "tape measurements, typed".into(),
                 input: Some(input.into()),
@@ -1095,6 +1123,24 @@ mod tests {
     fn start_of_a_marker_session() {
         let v = markers_view(0, &[], &[]);
         insta::assert_snapshot!("start", render(&v, 80, 24).backend());
+    }
+
+    #[test]
+    fn a_right_side_marker_turns_the_side_view() {
+        let protocol = crate::protocol::markers();
+        let first_right = protocol
+            .iter()
+            .position(|m| m.id.starts_with("r_"))
+            .unwrap();
+        let v = markers_view(first_right, &[], &["l_olecranon"]);
+        assert_eq!(v.diagram_side, DiagramSide::Right);
+        let text = format!("{}", render(&v, 80, 24).backend());
+        assert!(text.contains("Right side, head right"), "{text}");
+        insta::assert_snapshot!("right_side", text);
+        // The same session one marker earlier is seen from the left, head left.
+        let v = markers_view(first_right - 1, &[], &[]);
+        let text = format!("{}", render(&v, 80, 24).backend());
+        assert!(text.contains("Left side, head left"), "{text}");
     }
 
     #[test]

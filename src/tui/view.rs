@@ -43,6 +43,39 @@ pub struct DiagramPoint {
     pub y: f64,
     /// How to draw it.
     pub kind: PointKind,
+    /// On the far side of the horse from the viewer (a left-side point seen from the
+    /// right): drawn faint, so the near side's points are not hidden behind it.
+    pub far: bool,
+}
+
+/// Which side of the horse the side-view diagram is seen from: the side of the current
+/// marker, so that a right-side landmark is shown on the right side.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DiagramSide {
+    /// From the left, head on the left (midline and left-side markers).
+    #[default]
+    Left,
+    /// From the right, head on the right (right-side markers).
+    Right,
+}
+
+impl DiagramSide {
+    /// The side a marker id is seen from: `r_…` from the right, every other from the left.
+    pub fn of(id: &str) -> DiagramSide {
+        if id.starts_with("r_") {
+            DiagramSide::Right
+        } else {
+            DiagramSide::Left
+        }
+    }
+
+    /// Whether marker `id` is on the far side of the horse seen from this side.
+    pub fn far(self, id: &str) -> bool {
+        match self {
+            DiagramSide::Left => id.starts_with("r_"),
+            DiagramSide::Right => id.starts_with("l_"),
+        }
+    }
 }
 
 /// The kinds of diagram point.
@@ -105,6 +138,8 @@ pub struct CaptureView {
     pub role: String,
     /// The side-view diagram's points (markers mode; empty for tape).
     pub diagram: Vec<DiagramPoint>,
+    /// The side the diagram is seen from.
+    pub diagram_side: DiagramSide,
     /// The source's live state.
     pub source: SourcePanel,
     /// How far the last capture was from where the fit of the others expects it, cm.
