@@ -112,6 +112,11 @@ impl SkinOptions {
     }
 }
 
+/// The largest error single-precision kernel values may add to a skin displacement,
+/// relative to the body's largest extent: 20 micrometres on a horse, a tenth of a
+/// digitizer's accuracy (the bound is loose: measured errors are about 75 times smaller).
+pub const SINGLE_TOLERANCE: f64 = 1e-5;
+
 /// Why the skin cannot be morphed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -380,11 +385,23 @@ impl SkinRbf {
     }
 
     /// The morphed skin's vertex positions, in the canonical's vertex order. The kernel
-    /// values are taken in single precision: a displacement is then within 3e-7·Σ|c_i| of
-    /// the exact one (under a micrometre on a horse, whose Σ|c_i| is at most about 25 m
-    /// per zone), at half the cost.
+    /// values are taken in single precision wherever the bound on its error keeps each
+    /// displacement within [`SINGLE_TOLERANCE`] of the body's size of the exact one (a
+    /// horse's zones, with Σ|c_i| up to about 25 m, are within 8 micrometres), at half the
+    /// cost; in double precision otherwise (the multiquadric).
     pub fn morph(&self, t: &Targets) -> Result<Vec<DVec3>, SkinError> {
         self.check(t)?;
+        let size = self
+            .rest
+            .iter()
+            .fold(None, |b: Option<(DVec3, DVec3)>, p| {
+                Some(b.map_or((*p, *p), |(lo, hi)| (lo.min(*p), hi.max(*p))))
+            })
+            .map_or(0.0, |(lo, hi)| (hi - lo).max_element());
+        let precision = |rbf: &crate::rbf::Rbf| match rbf.single_precision_error() {
+            Some(e) if e <= SINGLE_TOLERANCE * size => Precision::Single,
+            _ => Precision::Double,
+        };
         let mut out = self.rest.clone();
         let parts: Vec<(usize, Vec<DVec3>)> = self
             .zones
@@ -392,7 +409,7 @@ impl SkinRbf {
             .map(|z| {
                 let rbf = self.solve(z, t)?;
                 let pts: Vec<DVec3> = z.vertices.iter().map(|&v| self.rest[v as usize]).collect();
-                Ok((z.zone, rbf.evaluate_with(&pts, Precision::Single)))
+                Ok((z.zone, rbf.evaluate_with(&pts, precision(&rbf))))
             })
             .collect::<Result<_, SkinError>>()?;
         for (z, d) in parts {

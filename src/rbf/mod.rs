@@ -394,6 +394,22 @@ impl Rbf {
         out
     }
 
+    /// How far [`Precision::Single`] may put a value from the exact one: 3e-7·Σ|c_i| for
+    /// the kernels with φ ≤ 1 (soliton, Gaussian, inverse multiquadric); `None` for the
+    /// multiquadric, whose φ grows with distance (and whose weights cancel).
+    pub fn single_precision_error(&self) -> Option<f64> {
+        match self.kernel {
+            Kernel::Multiquadric(_) => None,
+            _ => Some(
+                3e-7 * self
+                    .weights
+                    .iter()
+                    .map(|w| w.abs().max_element())
+                    .sum::<f64>(),
+            ),
+        }
+    }
+
     /// The kernel weights c_i, one per centre.
     pub fn weights(&self) -> &[DVec3] {
         &self.weights
