@@ -3,12 +3,15 @@
 //! 89 markers (1 mm noise) and compared with its truth: marker r.m.s., joint angle error,
 //! skin distance both ways, skin quality and flags.
 //!
-//! `cargo run --release --example posture [-- --random N] [-- --preset P]`
+//! `cargo run --release --example posture [-- --random N] [-- --preset P] [-- --moved]`
+//! (`--moved`: each target again with one marker moved 8 cm, and
+//! whether it is flagged)
 
 use canter::morph::skin::{SkinOptions, SkinRbf};
 use canter::morph::skin_quality::{SkinCheck, TEAR_RATIO};
 use canter::synth::posture::{NAMES, Posture};
 use canter::synth::{Preset, Rng, SkinSource, SynthOptions, synth_posed};
+use glam::DVec3;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -64,7 +67,7 @@ fn main() -> anyhow::Result<()> {
         let run = canter::report::morph_input(
             &canonical,
             &rbf,
-            &canter::report::Input::Markers(pts),
+            &canter::report::Input::Markers(pts.clone()),
             &name,
             0.0,
         )?;
@@ -117,6 +120,37 @@ fn main() -> anyhow::Result<()> {
             q.max_edge_ratio,
             run.report.flagged.join(" ")
         );
+        if args.iter().any(|a| a == "--moved") {
+            // One marker moved 8 cm (which one and where to from the seed): is it found?
+            let mut rng = Rng::new(7 + seed);
+            let k = (seed as usize * 37) % pts.len();
+            let dir = DVec3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            )
+            .normalize_or(DVec3::X);
+            let mut moved = pts.clone();
+            moved[k] = moved[k].map(|p| p + dir * 0.08);
+            let run = canter::report::morph_input(
+                &canonical,
+                &rbf,
+                &canter::report::Input::Markers(moved),
+                &name,
+                0.0,
+            )?;
+            let id = &canonical.markers[k].id;
+            let others: Vec<&String> = run.report.flagged.iter().filter(|f| *f != id).collect();
+            println!(
+                "  moved {id}: {}; others flagged: {}",
+                if run.report.flagged.contains(id) {
+                    "flagged"
+                } else {
+                    "NOT flagged"
+                },
+                others.len()
+            );
+        }
     }
     Ok(())
 }

@@ -37,7 +37,9 @@ pub fn twin(id: &str) -> Option<String> {
 /// estimated from them rather than from its twin.
 const LOCAL_REACH: f64 = 0.3;
 
-/// Fills the missing markers: from a similarity fitted to the nearest measured markers
+/// Fills the missing markers: from the measured twin carried onto the marker's own side's
+/// neighbours ([`from_twin_among_neighbours`]: the twin's conformation, this side's
+/// posture), else from a similarity fitted to the nearest measured markers
 /// when four are within [`LOCAL_REACH`], else from the mirror image of the twin (across the
 /// median plane of the canonical, carried by the global similarity), else from the
 /// nearest measured markers however far. Returns the full set and the ids estimated.
@@ -47,6 +49,20 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
     let src: Vec<DVec3> = taken.iter().map(|&i| canonical[i]).collect();
     let dst: Vec<DVec3> = taken.iter().filter_map(|&i| target[i]).collect();
     let global = fit(&src, &dst, true)?;
+    // The median plane from the trunk alone: a swung leg does not tilt it.
+    let on_trunk: Vec<usize> = TRUNK
+        .iter()
+        .filter_map(|id| index(id))
+        .filter(|&k| target[k].is_some())
+        .collect();
+    let trunk = (on_trunk.len() >= 4)
+        .then(|| {
+            let s: Vec<DVec3> = on_trunk.iter().map(|&k| canonical[k]).collect();
+            let d: Vec<DVec3> = on_trunk.iter().filter_map(|&k| target[k]).collect();
+            fit(&s, &d, true)
+        })
+        .flatten()
+        .unwrap_or(global);
     let mut out = Vec::with_capacity(ids.len());
     let mut estimated = Vec::new();
     for (i, info) in ids.iter().enumerate() {
@@ -55,6 +71,16 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
             continue;
         }
         estimated.push(info.id.clone());
+        // The twin's place among its own neighbours (conformation, mirrored) carried onto
+        // this side's neighbours (posture): a leg that stands otherwise than its pair.
+        let mirrored = |q: DVec3| {
+            let c = trunk.rotation.inverse() * (q - trunk.translation) / trunk.scale;
+            trunk.apply(DVec3::new(-c.x, c.y, c.z))
+        };
+        if let Some(p) = from_twin_among_neighbours(canonical, target, ids, i, &mirrored) {
+            out.push(p);
+            continue;
+        }
         // The six nearest measured markers, and their similarity fit.
         let mut near: Vec<usize> = taken.clone();
         near.sort_by(|&a, &b| {
@@ -87,6 +113,88 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
         out.push(p);
     }
     Some((out, estimated))
+}
+
+/// Neighbours whose mirror images carry a missing marker's twin onto its side.
+const TWIN_NEIGHBOURS: usize = 5;
+
+/// Missing marker `i` from its measured twin: the similarity that takes the mirror images
+/// of the twin's side (the twins of `i`'s nearest measured neighbours on its own side, and
+/// the midline ones) onto those neighbours, applied to the twin's mirror image. The twin
+/// gives the conformation, the neighbours the posture. `None` for a midline marker, a
+/// missing twin, or fewer than three such neighbours within [`LOCAL_REACH`].
+fn from_twin_among_neighbours(
+    canonical: &[DVec3],
+    target: &Markers,
+    ids: &[crate::protocol::MarkerInfo],
+    i: usize,
+    mirrored: &dyn Fn(DVec3) -> DVec3,
+) -> Option<DVec3> {
+    let other_side = |k: usize| index(&twin(&ids[k].id)?);
+    let j = other_side(i)?;
+    let twin_at = target[j]?;
+    // Own-side or midline neighbours, measured, whose mirror partner is measured too.
+    let mut near: Vec<(usize, usize)> = (0..ids.len())
+        .filter(|&k| k != i && k != j && target[k].is_some())
+        .filter_map(|k| match other_side(k) {
+            Some(t) if ids[k].id.get(..2) == ids[i].id.get(..2) => Some((k, t)),
+            None => Some((k, k)),
+            Some(_) => None,
+        })
+        .filter(|&(_, t)| target[t].is_some())
+        .filter(|&(k, _)| canonical[k].distance(canonical[i]) < LOCAL_REACH)
+        .collect();
+    near.sort_by(|a, b| {
+        canonical[a.0]
+            .distance(canonical[i])
+            .total_cmp(&canonical[b.0].distance(canonical[i]))
+    });
+    near.truncate(TWIN_NEIGHBOURS);
+    if near.len() < 3 {
+        return None;
+    }
+    let src: Vec<DVec3> = near
+        .iter()
+        .filter_map(|&(_, t)| target[t])
+        .map(mirrored)
+        .collect();
+    let dst: Vec<DVec3> = near.iter().filter_map(|&(k, _)| target[k]).collect();
+    let twin_here = mirrored(twin_at);
+    match line_of(&src).zip(line_of(&dst)) {
+        // Neighbours along a line (down a leg) say how the line turned, not how it spun
+        // about itself: turn by the shortest arc, the spin kept from the trunk's frame.
+        Some(((c0, a0, r0), (c1, a1, r1))) => {
+            let a1 = if a0.dot(a1) < 0.0 { -a1 } else { a1 };
+            let turn = glam::DQuat::from_rotation_arc(a0, a1);
+            Some(c1 + turn * (twin_here - c0) * (r1 / r0.max(1e-9)))
+        }
+        None => Some(fit(&src, &dst, true)?.apply(twin_here)),
+    }
+}
+
+/// Neighbours thinner than this across (second spread over the first) lie along a line.
+const THIN: f64 = 0.5;
+
+/// The centroid, principal direction and r.m.s. spread of `p` when they lie along a line
+/// ([`THIN`]), else `None`.
+fn line_of(p: &[DVec3]) -> Option<(DVec3, DVec3, f64)> {
+    let n = p.len().max(1) as f64;
+    let c = p.iter().sum::<DVec3>() / n;
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for q in p {
+        let d = *q - c;
+        let v = nalgebra::Vector3::new(d.x, d.y, d.z);
+        m += v * v.transpose();
+    }
+    let e = nalgebra::SymmetricEigen::new(m / n);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| e.eigenvalues[b].total_cmp(&e.eigenvalues[a]));
+    let (l0, l1) = (e.eigenvalues[order[0]], e.eigenvalues[order[1]]);
+    if l0.is_nan() || l0 <= 0.0 || l1.max(0.0).sqrt() > THIN * l0.sqrt() {
+        return None;
+    }
+    let a = e.eigenvectors.column(order[0]);
+    Some((c, DVec3::new(a[0], a[1], a[2]).normalize(), l0.sqrt()))
 }
 
 /// Markers on the trunk (spine, ribs, sternum, pelvis): they keep their places however
@@ -198,4 +306,60 @@ pub fn world_frame(canonical: &[DVec3], target: &[DVec3]) -> Option<Similarity> 
         scale: 1.0,
         translation: DVec3::new(-mid_x, ground_c - ground_t, -cz),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DQuat;
+
+    /// The canonical's markers with the left fore swung 25° forward about the elbow, in a
+    /// digitizer frame (turned and moved).
+    fn swung_left_fore() -> (Vec<DVec3>, Vec<DVec3>) {
+        let c = crate::glb::test_canonical();
+        let canon: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
+        let ids = crate::protocol::markers();
+        let elbow = canon[index("l_elbow").unwrap()];
+        let swing = DQuat::from_axis_angle(DVec3::X, -25f64.to_radians());
+        let below = [
+            "l_olecranon",
+            "l_distal_radius",
+            "l_accessory_carpal",
+            "l_fore_splint_head",
+            "l_fore_fetlock",
+            "l_fore_pastern",
+            "l_fore_coronet",
+            "l_fore_toe",
+        ];
+        let frame = |p: DVec3| DQuat::from_rotation_y(0.7) * p + DVec3::new(2.0, 0.1, -1.0);
+        let posed = canon
+            .iter()
+            .zip(ids)
+            .map(|(p, m)| {
+                let p = if below.contains(&m.id.as_str()) {
+                    elbow + swing * (*p - elbow)
+                } else {
+                    *p
+                };
+                frame(p)
+            })
+            .collect();
+        (canon, posed)
+    }
+
+    #[test]
+    fn a_missing_marker_of_a_swung_leg_follows_its_own_leg_not_its_twin() {
+        let (canon, posed) = swung_left_fore();
+        for id in ["l_fore_splint_head", "l_fore_toe", "l_accessory_carpal"] {
+            let i = index(id).unwrap();
+            let mut target: Vec<Option<DVec3>> = posed.iter().map(|p| Some(*p)).collect();
+            target[i] = None;
+            let (full, estimated) = estimate(&canon, &target).unwrap();
+            assert_eq!(estimated, [id]);
+            let off = full[i].distance(posed[i]);
+            // The twin mirrored, as before, stands where the unswung leg would (19.5 cm
+            // off for the splint head); the toe keeps the canonical's own asymmetry.
+            assert!(off < 0.02, "{id} estimated {:.1} cm off", off * 100.0);
+        }
+    }
 }
