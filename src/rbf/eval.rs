@@ -67,16 +67,16 @@ pub(super) fn evaluate(rbf: &Rbf, points: &[DVec3], out: &mut [DVec3], precision
         wy: rbf.weights.iter().map(|w| w.y).collect(),
         wz: rbf.weights.iter().map(|w| w.z).collect(),
     };
-    let single = Soa32 {
+    let single = (precision == Precision::Single).then(|| Soa32 {
         x: soa.x.iter().map(|&v| v as f32).collect(),
         y: soa.y.iter().map(|&v| v as f32).collect(),
         z: soa.z.iter().map(|&v| v as f32).collect(),
-    };
+    });
     let n = points.len().min(out.len());
     let work = |(pts, o): (&[DVec3], &mut [DVec3])| {
-        match precision {
-            Precision::Double => dispatch(rbf.kernel, &soa, inv_s, pts, o),
-            Precision::Single => dispatch32(rbf.kernel, &single, &soa, origin, inv_s, pts, o),
+        match &single {
+            None => dispatch(rbf.kernel, &soa, inv_s, pts, o),
+            Some(c) => dispatch32(rbf.kernel, c, &soa, origin, inv_s, pts, o),
         }
         for (p, v) in pts.iter().zip(o.iter_mut()) {
             *v += rbf.affine_at(*p);
@@ -372,16 +372,7 @@ fn exp_neg32<const FMA: bool>(x: f32) -> f32 {
     let t = fma32::<FMA>(x, std::f32::consts::LOG2_E, MAGIC);
     let k = t - MAGIC;
     let r = fma32::<FMA>(-k, LN2_LO, fma32::<FMA>(-k, LN2_HI, x));
-    const C: [f32; 8] = [
-        1.0,
-        1.0,
-        1.0 / 2.0,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-    ];
+    const C: [f32; 8] = inverse_factorials32();
     let r2 = r * r;
     let r4 = r2 * r2;
     let pair = |k: usize| fma32::<FMA>(C[k + 1], r, C[k]);
@@ -393,13 +384,37 @@ fn exp_neg32<const FMA: bool>(x: f32) -> f32 {
     p * scale
 }
 
+/// 1/k! for k < N, the Taylor coefficients of e^r: k! is exact (N ≤ 19), so each is
+/// rounded once, as the literal 1.0 / k! would be.
+const fn inverse_factorials<const N: usize>() -> [f64; N] {
+    let (mut c, mut k, mut fact) = ([1.0; N], 1, 1u64);
+    while k < N {
+        fact *= k as u64;
+        c[k] = 1.0 / fact as f64;
+        k += 1;
+    }
+    c
+}
+
+/// [`inverse_factorials`] in f32 (k! exact for N ≤ 14).
+const fn inverse_factorials32<const N: usize>() -> [f32; N] {
+    let (mut c, mut k, mut fact) = ([1.0; N], 1, 1u64);
+    while k < N {
+        fact *= k as u64;
+        c[k] = 1.0 / fact as f32;
+        k += 1;
+    }
+    c
+}
+
 #[inline(always)]
 fn fma<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
     if FMA { a.mul_add(b, c) } else { a * b + c }
 }
 
 /// e^x for x ≤ 0, branch-free, relative error about 2e-16: x = k ln 2 + r with
-/// |r| ≤ ln 2 / 2, e^r by its Taylor series to degree 12 (Estrin's scheme), 2^k built in the exponent bits.
+/// |r| ≤ ln 2 / 2, e^r by its Taylor series to degree 12 (Estrin's scheme), 2^k built in
+/// the exponent bits.
 /// Arguments below −700 give e^−700 (about 1e-304), not 0: harmless as a kernel value.
 #[inline(always)]
 fn exp_neg<const FMA: bool>(x: f64) -> f64 {
@@ -411,21 +426,7 @@ fn exp_neg<const FMA: bool>(x: f64) -> f64 {
     let t = fma::<FMA>(x, std::f64::consts::LOG2_E, MAGIC);
     let k = t - MAGIC;
     let r = fma::<FMA>(-k, LN2_LO, fma::<FMA>(-k, LN2_HI, x));
-    const C: [f64; 13] = [
-        1.0,
-        1.0,
-        1.0 / 2.0,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-        1.0 / 40320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
-        1.0 / 479_001_600.0,
-    ];
+    const C: [f64; 13] = inverse_factorials();
     // Estrin's scheme: the same polynomial as Horner's, in four levels of independent
     // multiply-adds instead of a chain of twelve.
     let r2 = r * r;
@@ -459,6 +460,16 @@ mod tests {
         assert!(worst < 1e-15, "worst relative error {worst:e}");
         assert_eq!(exp_neg::<false>(0.0), 1.0);
         assert!(exp_neg::<false>(-1e6) < 1e-300);
+    }
+
+    #[test]
+    fn the_taylor_coefficients_are_the_literals() {
+        let c: [f64; 13] = inverse_factorials();
+        assert_eq!(c[0], 1.0);
+        assert_eq!(c[7], 1.0 / 5040.0);
+        assert_eq!(c[12], 1.0 / 479_001_600.0);
+        let c32: [f32; 8] = inverse_factorials32();
+        assert_eq!(c32[7], 1.0f32 / 5040.0);
     }
 
     #[test]
