@@ -191,8 +191,11 @@ pub struct SkinRbf {
     check: std::sync::OnceLock<crate::morph::skin_quality::SkinCheck>,
     /// The canonical skin's neighbourhoods for [`SkinRbf::mend`], built on first use.
     relax: std::sync::OnceLock<crate::morph::skin_relax::SkinRelax>,
-    /// Skin vertex of each marker.
-    marker_vertex: Vec<usize>,
+    /// Skin vertices the mend never moves: the markers, when the interpolants pin them to
+    /// the measured points ([`SkinOptions::include_markers`]).
+    pinned: Vec<bool>,
+    /// The rest skin's largest extent, metres: the body's size for [`SINGLE_TOLERANCE`].
+    extent: f64,
 }
 
 /// Where each centre goes in a morph: feature points to their anchors on the morphed
@@ -305,6 +308,18 @@ impl SkinRbf {
                 })
             })
             .collect::<Result<_, SkinError>>()?;
+        let mut pinned = vec![false; skin.mesh.positions.len()];
+        if options.include_markers {
+            for m in &canonical.markers {
+                if let Some(p) = pinned.get_mut(m.vertex as usize) {
+                    *p = true;
+                }
+            }
+        }
+        let extent = skin
+            .mesh
+            .bounds()
+            .map_or(0.0, |(lo, hi)| (hi - lo).max_element());
         Ok(SkinRbf {
             options,
             zones,
@@ -324,11 +339,8 @@ impl SkinRbf {
                 .collect(),
             check: std::sync::OnceLock::new(),
             relax: std::sync::OnceLock::new(),
-            marker_vertex: canonical
-                .markers
-                .iter()
-                .map(|m| m.vertex as usize)
-                .collect(),
+            pinned,
+            extent,
         })
     }
 
@@ -342,16 +354,7 @@ impl SkinRbf {
         let relax = self
             .relax
             .get_or_init(|| crate::morph::skin_relax::SkinRelax::new(&self.skin.mesh));
-        // Markers that the interpolants pin to the measured points stay there.
-        let mut pinned = vec![false; positions.len()];
-        if self.options.include_markers {
-            for &v in &self.marker_vertex {
-                if let Some(p) = pinned.get_mut(v) {
-                    *p = true;
-                }
-            }
-        }
-        relax.mend(check, positions, &pinned)
+        relax.mend(check, positions, &self.pinned)
     }
 
     /// The canonical skin the interpolants were built on.
@@ -391,15 +394,8 @@ impl SkinRbf {
     /// cost; in double precision otherwise (the multiquadric).
     pub fn morph(&self, t: &Targets) -> Result<Vec<DVec3>, SkinError> {
         self.check(t)?;
-        let size = self
-            .rest
-            .iter()
-            .fold(None, |b: Option<(DVec3, DVec3)>, p| {
-                Some(b.map_or((*p, *p), |(lo, hi)| (lo.min(*p), hi.max(*p))))
-            })
-            .map_or(0.0, |(lo, hi)| (hi - lo).max_element());
         let precision = |rbf: &crate::rbf::Rbf| match rbf.single_precision_error() {
-            Some(e) if e <= SINGLE_TOLERANCE * size => Precision::Single,
+            Some(e) if e <= SINGLE_TOLERANCE * self.extent => Precision::Single,
             _ => Precision::Double,
         };
         let mut out = self.rest.clone();
