@@ -73,11 +73,7 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
         estimated.push(info.id.clone());
         // The twin's place among its own neighbours (conformation, mirrored) carried onto
         // this side's neighbours (posture): a leg that stands otherwise than its pair.
-        let mirrored = |q: DVec3| {
-            let c = trunk.rotation.inverse() * (q - trunk.translation) / trunk.scale;
-            trunk.apply(DVec3::new(-c.x, c.y, c.z))
-        };
-        if let Some(p) = from_twin_among_neighbours(canonical, target, ids, i, &mirrored) {
+        if let Some(p) = from_twin_among_neighbours(canonical, target, ids, i, &trunk) {
             out.push(p);
             continue;
         }
@@ -103,23 +99,25 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
         let from_twin = twin(&info.id)
             .and_then(|t| index(&t))
             .and_then(|j| target[j])
-            .map(|p| {
-                let inv =
-                    |q: DVec3| global.rotation.inverse() * (q - global.translation) / global.scale;
-                let c = inv(p);
-                global.apply(DVec3::new(-c.x, c.y, c.z))
-            });
+            .map(|p| mirror(&global, p));
         let p = from_twin.unwrap_or_else(|| local.unwrap_or(global).apply(canonical[i]));
         out.push(p);
     }
     Some((out, estimated))
 }
 
+/// The mirror image of `q` across the canonical's median plane as `frame` (canonical to
+/// target) carries it.
+fn mirror(frame: &Similarity, q: DVec3) -> DVec3 {
+    let c = frame.rotation.inverse() * (q - frame.translation) / frame.scale;
+    frame.apply(DVec3::new(-c.x, c.y, c.z))
+}
+
 /// Neighbours whose mirror images carry a missing marker's twin onto its side.
 const TWIN_NEIGHBOURS: usize = 5;
 
 /// Missing marker `i` from its measured twin: the similarity that takes the mirror images
-/// of the twin's side (the twins of `i`'s nearest measured neighbours on its own side, and
+/// (across the median plane as `frame` carries it) of the twin's side (the twins of `i`'s nearest measured neighbours on its own side, and
 /// the midline ones) onto those neighbours, applied to the twin's mirror image. The twin
 /// gives the conformation, the neighbours the posture. `None` for a midline marker, a
 /// missing twin, or fewer than three such neighbours within [`LOCAL_REACH`].
@@ -128,8 +126,9 @@ fn from_twin_among_neighbours(
     target: &Markers,
     ids: &[crate::protocol::MarkerInfo],
     i: usize,
-    mirrored: &dyn Fn(DVec3) -> DVec3,
+    frame: &Similarity,
 ) -> Option<DVec3> {
+    let mirrored = |q: DVec3| mirror(frame, q);
     let other_side = |k: usize| index(&twin(&ids[k].id)?);
     let j = other_side(i)?;
     let twin_at = target[j]?;
@@ -165,7 +164,7 @@ fn from_twin_among_neighbours(
         // about itself: turn by the shortest arc, the spin kept from the trunk's frame.
         Some(((c0, a0, r0), (c1, a1, r1))) => {
             let a1 = if a0.dot(a1) < 0.0 { -a1 } else { a1 };
-            let turn = glam::DQuat::from_rotation_arc(a0, a1);
+            let turn = DQuat::from_rotation_arc(a0, a1);
             Some(c1 + turn * (twin_here - c0) * (r1 / r0.max(1e-9)))
         }
         None => Some(fit(&src, &dst, true)?.apply(twin_here)),
@@ -311,7 +310,6 @@ pub fn world_frame(canonical: &[DVec3], target: &[DVec3]) -> Option<Similarity> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DQuat;
 
     /// The canonical's markers with the left fore swung 25° forward about the elbow, in a
     /// digitizer frame (turned and moved).
