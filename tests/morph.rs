@@ -340,3 +340,27 @@ fn the_morph_is_scale_invariant() {
         );
     }
 }
+
+#[test]
+fn a_missing_marker_whose_twin_stands_otherwise_is_placed_by_its_own_limb() {
+    // The canonical with its left fore swung 30° forward, the markers where the posed
+    // components carry them; the right distal radius missing. Only two markers lie near
+    // it, so the only estimate at hand is its twin mirrored, on the swung leg.
+    let c = canonical();
+    let posture = canter::synth::posture::Posture::named("fore-forward", &c).expect("pose");
+    let world = posture.pose(&c).world(&c);
+    let shapes = c.muscle_shapes(&world);
+    let truth: Vec<DVec3> = c
+        .markers
+        .iter()
+        .map(|k| k.anchor.position(&world, &shapes, &c.tissues))
+        .collect();
+    let i = canter::morph::align::index("r_distal_radius").expect("id");
+    let mut pts: Vec<Option<DVec3>> = truth.iter().map(|p| Some(*p)).collect();
+    pts[i] = None;
+    let m = canter::morph::from_markers(&c, &pts).expect("morph");
+    let off = m.markers[i].distance(m.world_from_input.apply(truth[i]));
+    // The mirrored twin alone was 31.2 cm off (one more pass of the morph: 12.4 cm); the
+    // right leg's own components, settled, put it where it is.
+    assert!(off < 0.03, "estimated {:.1} cm off", off * 100.0);
+}

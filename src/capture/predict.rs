@@ -49,7 +49,7 @@ pub fn check(
         return None;
     }
     let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
-    let (full, _) = crate::morph::align::estimate(&canon, &others)?;
+    let full = crate::morph::align::estimate(&canon, &others)?.markers;
     let predicted = *full.get(i)?;
     // The scale of the captured set against the canonical sets the limit: 4 % of body
     // length (a little above the report's floor: a prediction from the markers so far is
@@ -71,7 +71,7 @@ pub fn check(
         .filter_map(|&k| {
             let mut rest = others.clone();
             let p = rest[k].take()?;
-            let (full, _) = crate::morph::align::estimate(&canon, &rest)?;
+            let full = crate::morph::align::estimate(&canon, &rest)?.markers;
             Some(full.get(k)?.distance(p))
         })
         .collect();

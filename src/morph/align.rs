@@ -37,13 +37,26 @@ pub fn twin(id: &str) -> Option<String> {
 /// estimated from them rather than from its twin.
 const LOCAL_REACH: f64 = 0.3;
 
+/// A marker set with its missing markers filled in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Estimation {
+    /// Every marker, protocol order: measured ones as they were, missing ones estimated.
+    pub markers: Vec<DVec3>,
+    /// Ids of the estimated markers.
+    pub estimated: Vec<String>,
+    /// Protocol indices of the estimates taken from far away (the twin mirrored whole,
+    /// or distant markers): they know nothing of how this part of the body is held, so
+    /// the component morph places them again from its own posed components.
+    pub rough: Vec<usize>,
+}
+
 /// Fills the missing markers: from the measured twin carried onto the marker's own side's
 /// neighbours ([`from_twin_among_neighbours`]: the twin's conformation, this side's
 /// posture), else from a similarity fitted to the nearest measured markers
-/// when four are within [`LOCAL_REACH`], else from the mirror image of the twin (across the
-/// median plane of the canonical, carried by the global similarity), else from the
-/// nearest measured markers however far. Returns the full set and the ids estimated.
-pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Vec<String>)> {
+/// when four are within [`LOCAL_REACH`], else, roughly, from the mirror image of the twin
+/// (across the median plane of the canonical, carried by the global similarity), else from
+/// the nearest measured markers however far.
+pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<Estimation> {
     let ids = crate::protocol::markers();
     let taken: Vec<usize> = (0..ids.len()).filter(|&i| target[i].is_some()).collect();
     let src: Vec<DVec3> = taken.iter().map(|&i| canonical[i]).collect();
@@ -65,6 +78,7 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
         .unwrap_or(global);
     let mut out = Vec::with_capacity(ids.len());
     let mut estimated = Vec::new();
+    let mut rough = Vec::new();
     for (i, info) in ids.iter().enumerate() {
         if let Some(p) = target[i] {
             out.push(p);
@@ -100,10 +114,17 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<(Vec<DVec3>, Ve
             .and_then(|t| index(&t))
             .and_then(|j| target[j])
             .map(|p| mirror(&global, p));
+        if from_twin.is_some() {
+            rough.push(i);
+        }
         let p = from_twin.unwrap_or_else(|| local.unwrap_or(global).apply(canonical[i]));
         out.push(p);
     }
-    Some((out, estimated))
+    Some(Estimation {
+        markers: out,
+        estimated,
+        rough,
+    })
 }
 
 /// The mirror image of `q` across the canonical's median plane as `frame` (canonical to
@@ -163,7 +184,13 @@ fn from_twin_among_neighbours(
         // Neighbours along a line (down a leg) say how the line turned, not how it spun
         // about itself: turn by the shortest arc, the spin kept from the trunk's frame.
         Some(((c0, a0, r0), (c1, a1, r1))) => {
-            let a1 = if a0.dot(a1) < 0.0 { -a1 } else { a1 };
+            // Each axis points from the nearest neighbour to the farthest, so a turn of
+            // more than a right angle (a flexed knee) keeps its sense.
+            let along = |a: DVec3, p: &[DVec3]| match (p.first(), p.last()) {
+                (Some(n), Some(f)) if a.dot(*f - *n) < 0.0 => -a,
+                _ => a,
+            };
+            let (a0, a1) = (along(a0, &src), along(a1, &dst));
             let turn = DQuat::from_rotation_arc(a0, a1);
             Some(c1 + turn * (twin_here - c0) * (r1 / r0.max(1e-9)))
         }
@@ -346,15 +373,51 @@ mod tests {
     }
 
     #[test]
+    fn a_missing_toe_of_a_knee_flexed_past_a_right_angle_follows_its_own_leg() {
+        let c = crate::glb::test_canonical();
+        let canon: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
+        let ids = crate::protocol::markers();
+        let knee = canon[index("l_distal_radius").unwrap()];
+        let flex = DQuat::from_axis_angle(DVec3::X, 100f64.to_radians());
+        let below = [
+            "l_fore_splint_head",
+            "l_fore_fetlock",
+            "l_fore_pastern",
+            "l_fore_coronet",
+            "l_fore_toe",
+        ];
+        let posed: Vec<DVec3> = canon
+            .iter()
+            .zip(ids)
+            .map(|(p, m)| {
+                if below.contains(&m.id.as_str()) {
+                    knee + flex * (*p - knee)
+                } else {
+                    *p
+                }
+            })
+            .collect();
+        let i = index("l_fore_toe").unwrap();
+        let mut target: Vec<Option<DVec3>> = posed.iter().map(|p| Some(*p)).collect();
+        target[i] = None;
+        let e = estimate(&canon, &target).unwrap();
+        let off = e.markers[i].distance(posed[i]);
+        // The line down the cannon turned by more than a right angle: taken the other way
+        // round, it put the toe 30 cm off, above the fetlock.
+        assert!(off < 0.02, "toe estimated {:.1} cm off", off * 100.0);
+        assert!(e.rough.is_empty());
+    }
+
+    #[test]
     fn a_missing_marker_of_a_swung_leg_follows_its_own_leg_not_its_twin() {
         let (canon, posed) = swung_left_fore();
         for id in ["l_fore_splint_head", "l_fore_toe", "l_accessory_carpal"] {
             let i = index(id).unwrap();
             let mut target: Vec<Option<DVec3>> = posed.iter().map(|p| Some(*p)).collect();
             target[i] = None;
-            let (full, estimated) = estimate(&canon, &target).unwrap();
-            assert_eq!(estimated, [id]);
-            let off = full[i].distance(posed[i]);
+            let e = estimate(&canon, &target).unwrap();
+            assert_eq!(e.estimated, [id]);
+            let off = e.markers[i].distance(posed[i]);
             // The twin mirrored, as before, stands where the unswung leg would (19.5 cm
             // off for the splint head); the toe keeps the canonical's own asymmetry.
             assert!(off < 0.02, "{id} estimated {:.1} cm off", off * 100.0);

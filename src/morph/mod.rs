@@ -116,13 +116,13 @@ pub fn from_markers(
         });
     }
     let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
-    let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
-    let world = align::world_frame(&canon, &full).ok_or(MorphError::Degenerate)?;
-    let aligned: Vec<DVec3> = full.iter().map(|p| world.apply(*p)).collect();
+    let e = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
+    let world = align::world_frame(&canon, &e.markers).ok_or(MorphError::Degenerate)?;
+    let aligned: Vec<DVec3> = e.markers.iter().map(|p| world.apply(*p)).collect();
     let measured: Vec<bool> = target.iter().map(Option::is_some).collect();
-    let mut m = place_components(canonical, &canon, aligned, &measured)?;
+    let mut m = place_components(canonical, &canon, aligned, &measured, &e.rough)?;
     m.world_from_input = world;
-    m.estimated = estimated;
+    m.estimated = e.estimated;
     Ok(m)
 }
 
@@ -137,10 +137,10 @@ pub fn from_aligned(
     if target.len() != canon.len() {
         return Err(MorphError::Degenerate);
     }
-    let (full, estimated) = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
+    let e = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
     let measured: Vec<bool> = target.iter().map(Option::is_some).collect();
-    let mut m = place_components(canonical, &canon, full, &measured)?;
-    m.estimated = estimated;
+    let mut m = place_components(canonical, &canon, e.markers, &measured, &e.rough)?;
+    m.estimated = e.estimated;
     Ok(m)
 }
 
@@ -163,32 +163,74 @@ pub fn morph_skin(
     Ok(mended)
 }
 
+/// At most this many more passes of the component morph place the rough estimates.
+const ROUGH_PASSES: usize = 4;
+
+/// The rough estimates have settled when a pass moves none by more than this (canonical
+/// metres, scaled with the animal).
+const SETTLED: f64 = 0.003;
+
 /// The component morph on a complete marker set already in the world frame; the limbs
-/// are then turned to fit the `measured` markers ([`limbs::fit_limbs`]).
+/// are then turned to fit the `measured` markers ([`limbs::fit_limbs`]). The `rough`
+/// estimates know nothing of the posture, while the components posed from the measured
+/// markers do: they are placed where those components carry them, and the morph runs
+/// again, until they settle ([`SETTLED`], at most [`ROUGH_PASSES`] more passes).
 fn place_components(
     canonical: &Canonical,
     canon: &[DVec3],
-    aligned: Vec<DVec3>,
+    mut aligned: Vec<DVec3>,
     measured: &[bool],
+    rough: &[usize],
 ) -> Result<ComponentMorph, MorphError> {
-    let placement = hierarchy::place(canonical, canon, &aligned);
-    let dist = |pair: &[String; 2], pts: &[DVec3]| {
-        let (a, b) = (align::index(&pair[0])?, align::index(&pair[1])?);
-        Some(pts[a].distance(pts[b]))
-    };
-    let scales = components::rule_scales(canonical, placement.overall, &|pair| {
-        Some((dist(pair, &aligned)?, dist(pair, canon)?))
-    });
-    let mut model = components::morphed_model(canonical, &placement, &scales);
-    limbs::fit_limbs(&mut model, canonical, &aligned, measured);
+    let mut placed = place_once(canonical, canon, &aligned, measured);
+    let passes = if rough.is_empty() { 0 } else { ROUGH_PASSES };
+    for _ in 0..passes {
+        let model = &placed.0;
+        let frames = model.rest_transforms();
+        let shapes = model.muscle_shapes(&frames);
+        let mut moved = 0.0f64;
+        for &i in rough {
+            if let (Some(p), Some(k)) = (aligned.get_mut(i), model.markers.get(i)) {
+                let q = k.anchor.position(&frames, &shapes, &model.tissues);
+                moved = moved.max(q.distance(*p));
+                *p = q;
+            }
+        }
+        placed = place_once(canonical, canon, &aligned, measured);
+        if moved < SETTLED * placed.1 {
+            break;
+        }
+    }
+    let (model, overall, scales) = placed;
     Ok(ComponentMorph {
         model,
         world_from_input: fit::Similarity::IDENTITY,
         markers: aligned,
         estimated: Vec::new(),
-        scale: placement.overall,
+        scale: overall,
         scales,
     })
+}
+
+/// One pass of the component morph: the hierarchy placed, the components scaled, the
+/// limbs fitted. Returns the model, the overall scale and the applied scales.
+fn place_once(
+    canonical: &Canonical,
+    canon: &[DVec3],
+    aligned: &[DVec3],
+    measured: &[bool],
+) -> (Canonical, f64, Vec<AppliedScale>) {
+    let placement = hierarchy::place(canonical, canon, aligned);
+    let dist = |pair: &[String; 2], pts: &[DVec3]| {
+        let (a, b) = (align::index(&pair[0])?, align::index(&pair[1])?);
+        Some(pts[a].distance(pts[b]))
+    };
+    let scales = components::rule_scales(canonical, placement.overall, &|pair| {
+        Some((dist(pair, aligned)?, dist(pair, canon)?))
+    });
+    let mut model = components::morphed_model(canonical, &placement, &scales);
+    limbs::fit_limbs(&mut model, canonical, aligned, measured);
+    (model, placement.overall, scales)
 }
 
 /// Morphs `canonical`'s components to a target given by tape measurements (metres, tape
@@ -206,7 +248,7 @@ pub fn from_tape(
     // The estimated markers are already in the world frame (heights are heights above the
     // ground): no alignment, which would move them by the hooves' fit.
     let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
-    let mut m = place_components(canonical, &canon, markers, &[])?;
+    let mut m = place_components(canonical, &canon, markers, &[], &[])?;
     m.estimated = crate::protocol::markers()
         .iter()
         .map(|k| k.id.clone())
