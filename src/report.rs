@@ -720,8 +720,24 @@ impl MorphReport {
                 " (look at the skin: a seam or a joint is torn or folded)"
             }
         );
-        let mut turned: Vec<&crate::morph::posture::JointAngle> =
-            self.posture.iter().filter(|j| j.total_deg >= 5.0).collect();
+        let unmeasured: Vec<&str> = self
+            .posture
+            .iter()
+            .filter(|j| j.estimated)
+            .map(|j| j.segment.as_str())
+            .collect();
+        if !unmeasured.is_empty() {
+            let _ = writeln!(
+                s,
+                "posture NOT MEASURED for {}: no marker they carry was taken, so their turns are guessed from the markers around (the other side's, or the canonical's stance); take their markers to measure them",
+                unmeasured.join(", ")
+            );
+        }
+        let mut turned: Vec<&crate::morph::posture::JointAngle> = self
+            .posture
+            .iter()
+            .filter(|j| j.total_deg >= 5.0 && !j.estimated)
+            .collect();
         turned.sort_by(|a, b| b.total_deg.total_cmp(&a.total_deg));
         if !turned.is_empty() {
             let list: Vec<String> = turned
@@ -900,11 +916,29 @@ pub fn morph_input(
         markers,
         measurements,
         truth: None,
-        posture: crate::morph::posture::joint_angles(&m.model, canonical),
+        posture: posture_of(&m, canonical),
         skin_quality: mended.quality,
     };
     report.summarise();
     Ok(MorphRun { morph: m, report })
+}
+
+/// The joint angles of morph `m`, each marked estimated where no marker of its rule was
+/// measured. A tape morph estimates every marker and measures no posture: none is marked.
+fn posture_of(m: &ComponentMorph, canonical: &Canonical) -> Vec<crate::morph::posture::JointAngle> {
+    let mut angles = crate::morph::posture::joint_angles(&m.model, canonical);
+    let estimated: Vec<usize> = m
+        .estimated
+        .iter()
+        .filter_map(|id| morph::align::index(id))
+        .collect();
+    if estimated.len() < m.markers.len() {
+        let unmeasured = crate::morph::posture::unmeasured(&m.model, &estimated);
+        for (a, u) in angles.iter_mut().zip(unmeasured) {
+            a.estimated = u;
+        }
+    }
+    angles
 }
 
 /// Compares `got` (a morph with its skin) with a synthetic target's `truth` (same

@@ -284,4 +284,22 @@ fn a_turned_head_with_no_head_markers_flags_nothing_it_did_not_measure() {
         assert!(row.loo_residual_m.is_none(), "{}", row.id);
     }
     assert!(r.flagged.len() <= 2, "flagged {:?}", r.flagged);
+    // The head was turned 35°, and nothing measured it: the report says its posture is a
+    // guess, and only the head's.
+    let guessed: Vec<&str> = r
+        .posture
+        .iter()
+        .filter(|j| j.estimated)
+        .map(|j| j.segment.as_str())
+        .collect();
+    assert_eq!(guessed, ["skull", "mandible"]);
+    let text = r.text();
+    assert!(
+        text.contains("posture NOT MEASURED for skull, mandible"),
+        "{text}"
+    );
+    // With every marker taken, no segment is guessed.
+    let all = morph(s.markers.iter().map(|p| Some(*p)).collect(), "all");
+    assert!(all.report.posture.iter().all(|j| !j.estimated));
+    assert!(!all.report.text().contains("NOT MEASURED"));
 }

@@ -81,7 +81,7 @@ struct Limb {
 
 /// The segment that carries marker anchor `a` rigidly: its bone's segment, the segment of
 /// a muscle's attachment nearest the point `p`, or a tissue's segment.
-fn carrier(model: &Canonical, a: &Anchor, p: DVec3) -> Option<usize> {
+pub(crate) fn carrier(model: &Canonical, a: &Anchor, p: DVec3) -> Option<usize> {
     match *a {
         Anchor::Bone { segment, .. } => Some(segment),
         Anchor::Tissue { tissue, .. } => model.tissues.get(tissue).map(|t| t.segment),

@@ -21,6 +21,10 @@ pub struct JointAngle {
     pub roll_deg: f64,
     /// The whole turn, degrees.
     pub total_deg: f64,
+    /// Whether none of the markers it carries was measured, so the turn is guessed from the
+    /// markers around (the other side's, or the canonical's stance), not the animal's.
+    #[serde(default)]
+    pub estimated: bool,
 }
 
 /// The rotation of each segment relative to its parent, as it differs from the
@@ -81,8 +85,30 @@ pub fn joint_angles(model: &Canonical, canonical: &Canonical) -> Vec<JointAngle>
                 yaw_deg: v.y,
                 roll_deg: v.z,
                 total_deg: angle_deg(q),
+                estimated: false,
             }
         })
+        .collect()
+}
+
+/// Per segment of `model`, whether its posture went unmeasured: it carries markers and
+/// every one of them is among the protocol indices `estimated` (a head whose markers
+/// were all missed stands as the canonical's, however the animal held it).
+pub fn unmeasured(model: &Canonical, estimated: &[usize]) -> Vec<bool> {
+    let mut carried = vec![0usize; model.segments.len()];
+    let mut missed = vec![0usize; model.segments.len()];
+    for (i, k) in model.markers.iter().enumerate() {
+        if let Some(s) = super::limbs::carrier(model, &k.anchor, k.position)
+            && s < carried.len()
+        {
+            carried[s] += 1;
+            missed[s] += usize::from(estimated.contains(&i));
+        }
+    }
+    carried
+        .iter()
+        .zip(&missed)
+        .map(|(&c, &m)| c > 0 && m == c)
         .collect()
 }
 
