@@ -923,8 +923,8 @@ pub fn morph_input(
     Ok(MorphRun { morph: m, report })
 }
 
-/// The joint angles of morph `m`, each marked estimated where no marker of its rule was
-/// measured. A tape morph estimates every marker and measures no posture: none is marked.
+/// The joint angles of morph `m`, each marked estimated where none of the markers its
+/// segment carries was measured ([`crate::morph::posture::unmeasured`]). A tape morph estimates every marker and measures no posture: none is marked.
 fn posture_of(m: &ComponentMorph, canonical: &Canonical) -> Vec<crate::morph::posture::JointAngle> {
     let mut angles = crate::morph::posture::joint_angles(&m.model, canonical);
     let estimated: Vec<usize> = m

@@ -348,13 +348,9 @@ fn a_missing_marker_whose_twin_stands_otherwise_is_placed_by_its_own_limb() {
     // it, so the only estimate at hand is its twin mirrored, on the swung leg.
     let c = canonical();
     let posture = canter::synth::posture::Posture::named("fore-forward", &c).expect("pose");
-    let world = posture.pose(&c).world(&c);
-    let shapes = c.muscle_shapes(&world);
-    let truth: Vec<DVec3> = c
-        .markers
-        .iter()
-        .map(|k| k.anchor.position(&world, &shapes, &c.tissues))
-        .collect();
+    let mut posed = c.clone();
+    posed.set_frames(&posture.pose(&c).world(&c));
+    let truth: Vec<DVec3> = posed.markers.iter().map(|k| k.position).collect();
     let i = canter::morph::align::index("r_distal_radius").expect("id");
     let mut pts: Vec<Option<DVec3>> = truth.iter().map(|p| Some(*p)).collect();
     pts[i] = None;

@@ -44,9 +44,9 @@ pub struct Estimation {
     pub markers: Vec<DVec3>,
     /// Ids of the estimated markers.
     pub estimated: Vec<String>,
-    /// Protocol indices of the estimates taken from far away (the twin mirrored whole,
-    /// or distant markers): they know nothing of how this part of the body is held, so
-    /// the component morph places them again from its own posed components.
+    /// Protocol indices of the estimates taken from the twin mirrored whole (too few
+    /// measured neighbours nearby): they know nothing of how this side is held, so the
+    /// component morph places them again from its own posed components.
     pub rough: Vec<usize>,
 }
 
@@ -63,9 +63,8 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<Estimation> {
     let dst: Vec<DVec3> = taken.iter().filter_map(|&i| target[i]).collect();
     let global = fit(&src, &dst, true)?;
     // The median plane from the trunk alone: a swung leg does not tilt it.
-    let on_trunk: Vec<usize> = TRUNK
-        .iter()
-        .filter_map(|id| index(id))
+    let on_trunk: Vec<usize> = trunk_indices()
+        .into_iter()
         .filter(|&k| target[k].is_some())
         .collect();
     let trunk = (on_trunk.len() >= 4)
@@ -138,10 +137,11 @@ fn mirror(frame: &Similarity, q: DVec3) -> DVec3 {
 const TWIN_NEIGHBOURS: usize = 5;
 
 /// Missing marker `i` from its measured twin: the similarity that takes the mirror images
-/// (across the median plane as `frame` carries it) of the twin's side (the twins of `i`'s nearest measured neighbours on its own side, and
-/// the midline ones) onto those neighbours, applied to the twin's mirror image. The twin
-/// gives the conformation, the neighbours the posture. `None` for a midline marker, a
-/// missing twin, or fewer than three such neighbours within [`LOCAL_REACH`].
+/// (across the median plane as `frame` carries it) of the twins of `i`'s nearest measured
+/// neighbours (on its own side, and midline ones) onto those neighbours, applied to the
+/// twin's mirror image. The twin gives the conformation, the neighbours the posture.
+/// `None` for a midline marker, a missing twin, or fewer than three such neighbours within
+/// [`LOCAL_REACH`].
 fn from_twin_among_neighbours(
     canonical: &[DVec3],
     target: &Markers,
@@ -338,14 +338,36 @@ pub fn world_frame(canonical: &[DVec3], target: &[DVec3]) -> Option<Similarity> 
 mod tests {
     use super::*;
 
+    /// The canonical's markers, and the same with the markers `below` turned by `degrees`
+    /// about the left-right axis through marker `pivot`, then put in the digitizer frame
+    /// `frame`.
+    fn turned_about(
+        pivot: &str,
+        below: &[&str],
+        degrees: f64,
+        frame: impl Fn(DVec3) -> DVec3,
+    ) -> (Vec<DVec3>, Vec<DVec3>) {
+        let c = crate::glb::test_canonical();
+        let canon: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
+        let at = canon[index(pivot).unwrap()];
+        let turn = DQuat::from_axis_angle(DVec3::X, degrees.to_radians());
+        let posed = canon
+            .iter()
+            .zip(crate::protocol::markers())
+            .map(|(p, m)| {
+                frame(if below.contains(&m.id.as_str()) {
+                    at + turn * (*p - at)
+                } else {
+                    *p
+                })
+            })
+            .collect();
+        (canon, posed)
+    }
+
     /// The canonical's markers with the left fore swung 25° forward about the elbow, in a
     /// digitizer frame (turned and moved).
     fn swung_left_fore() -> (Vec<DVec3>, Vec<DVec3>) {
-        let c = crate::glb::test_canonical();
-        let canon: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
-        let ids = crate::protocol::markers();
-        let elbow = canon[index("l_elbow").unwrap()];
-        let swing = DQuat::from_axis_angle(DVec3::X, -25f64.to_radians());
         let below = [
             "l_olecranon",
             "l_distal_radius",
@@ -356,29 +378,13 @@ mod tests {
             "l_fore_coronet",
             "l_fore_toe",
         ];
-        let frame = |p: DVec3| DQuat::from_rotation_y(0.7) * p + DVec3::new(2.0, 0.1, -1.0);
-        let posed = canon
-            .iter()
-            .zip(ids)
-            .map(|(p, m)| {
-                let p = if below.contains(&m.id.as_str()) {
-                    elbow + swing * (*p - elbow)
-                } else {
-                    *p
-                };
-                frame(p)
-            })
-            .collect();
-        (canon, posed)
+        turned_about("l_elbow", &below, -25.0, |p| {
+            DQuat::from_rotation_y(0.7) * p + DVec3::new(2.0, 0.1, -1.0)
+        })
     }
 
     #[test]
     fn a_missing_toe_of_a_knee_flexed_past_a_right_angle_follows_its_own_leg() {
-        let c = crate::glb::test_canonical();
-        let canon: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
-        let ids = crate::protocol::markers();
-        let knee = canon[index("l_distal_radius").unwrap()];
-        let flex = DQuat::from_axis_angle(DVec3::X, 100f64.to_radians());
         let below = [
             "l_fore_splint_head",
             "l_fore_fetlock",
@@ -386,17 +392,7 @@ mod tests {
             "l_fore_coronet",
             "l_fore_toe",
         ];
-        let posed: Vec<DVec3> = canon
-            .iter()
-            .zip(ids)
-            .map(|(p, m)| {
-                if below.contains(&m.id.as_str()) {
-                    knee + flex * (*p - knee)
-                } else {
-                    *p
-                }
-            })
-            .collect();
+        let (canon, posed) = turned_about("l_distal_radius", &below, 100.0, |p| p);
         let i = index("l_fore_toe").unwrap();
         let mut target: Vec<Option<DVec3>> = posed.iter().map(|p| Some(*p)).collect();
         target[i] = None;

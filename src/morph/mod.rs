@@ -185,15 +185,12 @@ fn place_components(
     let mut placed = place_once(canonical, canon, &aligned, measured);
     let passes = if rough.is_empty() { 0 } else { ROUGH_PASSES };
     for _ in 0..passes {
-        let model = &placed.0;
-        let frames = model.rest_transforms();
-        let shapes = model.muscle_shapes(&frames);
+        // The placed model's markers ride on its posed components already.
         let mut moved = 0.0f64;
         for &i in rough {
-            if let (Some(p), Some(k)) = (aligned.get_mut(i), model.markers.get(i)) {
-                let q = k.anchor.position(&frames, &shapes, &model.tissues);
-                moved = moved.max(q.distance(*p));
-                *p = q;
+            if let (Some(p), Some(k)) = (aligned.get_mut(i), placed.0.markers.get(i)) {
+                moved = moved.max(k.position.distance(*p));
+                *p = k.position;
             }
         }
         placed = place_once(canonical, canon, &aligned, measured);
