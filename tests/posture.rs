@@ -303,3 +303,23 @@ fn a_turned_head_with_no_head_markers_flags_nothing_it_did_not_measure() {
     assert!(all.report.posture.iter().all(|j| !j.estimated));
     assert!(!all.report.text().contains("NOT MEASURED"));
 }
+
+#[test]
+fn one_side_digitized_flags_nothing() {
+    // The operator could reach only the left side of a horse with its head turned: every
+    // right-side marker is estimated from its twin, and nothing clean is flagged.
+    let s = posed("head-left", 3, 2.0);
+    let pts: Vec<_> = s
+        .markers
+        .iter()
+        .zip(canter::protocol::markers())
+        .map(|(p, k)| (!k.id.starts_with("r_")).then_some(*p))
+        .collect();
+    let run = morph(pts, "left side only");
+    assert_eq!(run.report.estimated.len(), 39);
+    assert!(
+        run.report.flagged.is_empty(),
+        "flagged {:?}",
+        run.report.flagged
+    );
+}

@@ -45,8 +45,10 @@ pub struct Estimation {
     /// Ids of the estimated markers.
     pub estimated: Vec<String>,
     /// Protocol indices of the estimates taken from the twin mirrored whole (too few
-    /// measured neighbours nearby): they know nothing of how this side is held, so the
-    /// component morph places them again from its own posed components.
+    /// measured neighbours nearby) while a measured marker of their own side is near:
+    /// they know nothing of how this side is held, so the component morph places them
+    /// again from its own posed components. With nothing of its side measured nearby (one
+    /// side digitized), the mirrored twin stands.
     pub rough: Vec<usize>,
 }
 
@@ -113,7 +115,13 @@ pub fn estimate(canonical: &[DVec3], target: &Markers) -> Option<Estimation> {
             .and_then(|t| index(&t))
             .and_then(|j| target[j])
             .map(|p| mirror(&global, p));
-        if from_twin.is_some() {
+        // Rough only where this side holds itself otherwise: a measured marker of its own
+        // side nearby. With none (one side digitized), the twin mirrored is the best there is.
+        let own_side_near = taken.iter().any(|&k| {
+            ids[k].id.get(..2) == info.id.get(..2)
+                && canonical[k].distance(canonical[i]) < OWN_SIDE_REACH
+        });
+        if from_twin.is_some() && own_side_near {
             rough.push(i);
         }
         let p = from_twin.unwrap_or_else(|| local.unwrap_or(global).apply(canonical[i]));
@@ -132,6 +140,10 @@ fn mirror(frame: &Similarity, q: DVec3) -> DVec3 {
     let c = frame.rotation.inverse() * (q - frame.translation) / frame.scale;
     frame.apply(DVec3::new(-c.x, c.y, c.z))
 }
+
+/// How near (canonical metres) a measured marker of its own side makes a mirrored twin
+/// rough ([`Estimation::rough`]): its side's posture is measured somewhere close by.
+const OWN_SIDE_REACH: f64 = 0.6;
 
 /// Neighbours whose mirror images carry a missing marker's twin onto its side.
 const TWIN_NEIGHBOURS: usize = 5;
