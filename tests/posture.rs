@@ -45,6 +45,15 @@ fn morph(pts: Vec<Option<DVec3>>, name: &str) -> MorphRun {
     canter::report::morph_input(canonical(), rbf(), &input, name, 0.0).unwrap()
 }
 
+/// The markers of `s` whose ids `keep` takes; the others not taken.
+fn taking(s: &Synth, keep: impl Fn(&str) -> bool) -> Vec<Option<DVec3>> {
+    s.markers
+        .iter()
+        .zip(canter::protocol::markers())
+        .map(|(p, k)| keep(&k.id).then_some(*p))
+        .collect()
+}
+
 /// Whether a marker is on the head, the poll included.
 fn on_head(id: &str) -> bool {
     canter::protocol::on_head(id) || id == "poll"
@@ -266,13 +275,7 @@ fn a_bad_posture_gets_a_clear_error() {
 fn a_turned_head_with_no_head_markers_flags_nothing_it_did_not_measure() {
     let s = posed("head-left", 7, 2.0);
     // The operator could not reach the head: none of its 17 markers is taken.
-    let pts: Vec<_> = s
-        .markers
-        .iter()
-        .zip(canter::protocol::markers())
-        .map(|(p, k)| (!on_head(&k.id)).then_some(*p))
-        .collect();
-    let run = morph(pts, "no head");
+    let run = morph(taking(&s, |id| !on_head(id)), "no head");
     let r = &run.report;
     assert_eq!(r.estimated.len(), 17, "{:?}", r.estimated);
     for row in r.markers.iter().filter(|m| m.estimated) {
@@ -309,13 +312,7 @@ fn one_side_digitized_flags_nothing() {
     // The operator could reach only the left side of a horse with its head turned: every
     // right-side marker is estimated from its twin, and nothing clean is flagged.
     let s = posed("head-left", 3, 2.0);
-    let pts: Vec<_> = s
-        .markers
-        .iter()
-        .zip(canter::protocol::markers())
-        .map(|(p, k)| (!k.id.starts_with("r_")).then_some(*p))
-        .collect();
-    let run = morph(pts, "left side only");
+    let run = morph(taking(&s, |id| !id.starts_with("r_")), "left side only");
     assert_eq!(run.report.estimated.len(), 39);
     assert!(
         run.report.flagged.is_empty(),
