@@ -77,6 +77,20 @@ struct Limb {
     rest: Vec<DQuat>,
     /// Per segment: the prior's weights along the frame axes, and the turn it holds to.
     prior: Vec<(DVec3, DVec3)>,
+    /// Per segment: the index (in `segments`) of its parent within the limb.
+    parent: Vec<Option<usize>>,
+}
+
+impl Limb {
+    /// The limb's segments (indices in `segments`) that turn marker `m`'s segment: its own
+    /// and its ancestors within the limb.
+    fn turning(&self, m: usize) -> impl Iterator<Item = usize> + '_ {
+        let own = self
+            .markers
+            .get(m)
+            .and_then(|&(s, ..)| self.segments.iter().position(|&x| x == s));
+        std::iter::successors(own, |&k| self.parent[k])
+    }
 }
 
 /// The segment that carries marker anchor `a` rigidly: its bone's segment, the segment of
@@ -128,48 +142,94 @@ fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine
     r
 }
 
-/// Solves (JᵀJ + μ·diag) δ = −Jᵀr.
-fn step(j: &[Vec<f64>], r: &[f64], mu: f64) -> Option<Vec<f64>> {
-    let n = j.len();
-    let m = r.len();
-    let mut a = nalgebra::DMatrix::<f64>::zeros(n, n);
-    let mut b = nalgebra::DVector::<f64>::zeros(n);
-    for p in 0..n {
-        for q in p..n {
-            let v: f64 = (0..m).map(|k| j[p][k] * j[q][k]).sum();
-            a[(p, q)] = v;
-            a[(q, p)] = v;
+/// The right Jacobian of the rotation vector's exponential: exp(v + δ) = exp(v)·exp(J(v)·δ)
+/// to first order in δ.
+fn right_jacobian(v: DVec3) -> glam::DMat3 {
+    let t2 = v.length_squared();
+    let (a, b) = if t2 < 1e-8 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        let t = t2.sqrt();
+        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    let k = glam::DMat3::from_cols(
+        DVec3::new(0.0, v.z, -v.y),
+        DVec3::new(-v.z, 0.0, v.x),
+        DVec3::new(v.y, -v.x, 0.0),
+    );
+    glam::DMat3::IDENTITY - k * a + k * k * b
+}
+
+/// The residuals' derivatives by each turn component (`rows` residuals by one column per
+/// component), with `world` the frames at `theta`: a turn δ of segment k moves a marker it
+/// carries, at y in k's frame, by L_k·((J(v_k)·δ) × y).
+fn jacobian(limb: &Limb, theta: &[f64], world: &[DAffine3], rows: usize) -> nalgebra::DMatrix<f64> {
+    let mut jac = nalgebra::DMatrix::<f64>::zeros(rows, theta.len());
+    let turns: Vec<glam::DMat3> = (0..limb.segments.len())
+        .map(|k| right_jacobian(DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2])))
+        .collect();
+    for (m, &(s, local, _)) in limb.markers.iter().enumerate() {
+        let p = world[s].transform_point3(local);
+        for k in limb.turning(m) {
+            let frame = world[limb.segments[k]];
+            let y = frame.inverse().transform_point3(p);
+            for c in 0..3 {
+                let d = frame.matrix3 * turns[k].col(c).cross(y);
+                for (row, v) in [d.x, d.y, d.z].into_iter().enumerate() {
+                    jac[(3 * m + row, 3 * k + c)] = v;
+                }
+            }
         }
-        b[p] = -(0..m).map(|k| j[p][k] * r[k]).sum::<f64>();
     }
-    for p in 0..n {
-        a[(p, p)] += mu * (a[(p, p)] + 1e-12);
+    let prior = 3 * limb.markers.len();
+    for (k, (w, _)) in limb.prior.iter().enumerate() {
+        for c in 0..3 {
+            jac[(prior + 3 * k + c, 3 * k + c)] = w[c];
+        }
     }
-    let x = a.cholesky()?.solve(&b);
-    Some(x.iter().copied().collect())
+    jac
+}
+
+/// The Gauss-Newton normal equations JᵀJ·δ = −Jᵀr, formed once per step and solved for
+/// each damping tried.
+struct Normal {
+    jtj: nalgebra::DMatrix<f64>,
+    jtr: nalgebra::DVector<f64>,
+}
+
+impl Normal {
+    fn of(j: &nalgebra::DMatrix<f64>, r: &[f64]) -> Normal {
+        let r = nalgebra::DVector::from_column_slice(r);
+        Normal {
+            jtj: j.tr_mul(j),
+            jtr: -j.tr_mul(&r),
+        }
+    }
+
+    /// Solves (JᵀJ + μ·diag(JᵀJ)) δ = −Jᵀr.
+    fn step(&self, mu: f64) -> Option<Vec<f64>> {
+        let mut a = self.jtj.clone();
+        for p in 0..a.nrows() {
+            a[(p, p)] += mu * (a[(p, p)] + 1e-12);
+        }
+        let x = a.cholesky()?.solve(&self.jtr);
+        Some(x.iter().copied().collect())
+    }
 }
 
 /// Fits one limb from the turns `theta` (the placed hierarchy's); returns the turns.
 fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
-    let n = limb.segments.len() * 3;
     let mut world = model.rest_transforms();
     let cost = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
     let mut r = residuals(model, limb, &theta, &mut world);
     let mut c = cost(&r);
     let mut mu = 1e-3;
     for _ in 0..STEPS {
-        let h = 1e-6;
-        let jac: Vec<Vec<f64>> = (0..n)
-            .map(|p| {
-                let mut t = theta.clone();
-                t[p] += h;
-                let rp = residuals(model, limb, &t, &mut world);
-                rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect()
-            })
-            .collect();
+        frames(model, limb, &theta, &mut world);
+        let normal = Normal::of(&jacobian(limb, &theta, &world, r.len()), &r);
         let mut improved = false;
         for _ in 0..6 {
-            let Some(d) = step(&jac, &r, mu) else { break };
+            let Some(d) = normal.step(mu) else { break };
             let t: Vec<f64> = theta.iter().zip(&d).map(|(a, b)| a + b).collect();
             let rt = residuals(model, limb, &t, &mut world);
             let ct = cost(&rt);
@@ -190,6 +250,89 @@ fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     theta
 }
 
+/// The fit problem of the limb below segment `root`, and its turns as placed: `None` when
+/// fewer than three measured markers ride on it.
+fn limb_problem(
+    model: &Canonical,
+    canonical: &Canonical,
+    root: &str,
+    target: &[DVec3],
+    measured: &[bool],
+) -> Option<(Limb, Vec<f64>)> {
+    let n = model.segments.len();
+    let r = model.segment(root)?;
+    let rot =
+        |m: &Canonical, i: usize| DQuat::from_mat3(&m.segments[i].parent_from_segment.matrix3);
+    let mut inside = vec![false; n];
+    inside[r] = true;
+    let mut segments = vec![r];
+    for i in r + 1..n {
+        if let Some(p) = model.segments[i].parent
+            && inside[p]
+        {
+            inside[i] = true;
+            segments.push(i);
+        }
+    }
+    let markers: Vec<(usize, DVec3, DVec3)> = model
+        .markers
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| measured.get(*i).copied().unwrap_or(false))
+        .filter_map(|(i, m)| {
+            let s = carrier(model, &m.anchor, m.position)?;
+            let t = target.get(i)?;
+            inside[s].then(|| {
+                let local = model.segments[s]
+                    .world_from_segment
+                    .inverse()
+                    .transform_point3(m.position);
+                (s, local, *t)
+            })
+        })
+        .collect();
+    if markers.len() < 3 {
+        return None;
+    }
+    // Each joint's turn from the canonical's angle, in the segment's frame, as placed.
+    let rest: Vec<DQuat> = segments.iter().map(|&s| rot(canonical, s)).collect();
+    let placed: Vec<DVec3> = segments
+        .iter()
+        .zip(&rest)
+        .map(|(&s, c)| (c.inverse() * rot(model, s)).normalize().to_scaled_axis())
+        .collect();
+    let prior = segments
+        .iter()
+        .zip(&placed)
+        .map(|(&s, p)| {
+            let kind = if root == "c7" {
+                Joint::Neck
+            } else if FREE.contains(&model.segments[s].name.as_str()) {
+                Joint::Free
+            } else {
+                Joint::Hinge
+            };
+            kind.prior(*p)
+        })
+        .collect();
+    let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+    let parent = segments
+        .iter()
+        .map(|&s| {
+            let p = model.segments[s].parent?;
+            segments.iter().position(|&x| x == p)
+        })
+        .collect();
+    let limb = Limb {
+        segments,
+        markers,
+        rest,
+        prior,
+        parent,
+    };
+    Some((limb, theta))
+}
+
 /// Turns every limb of `model` (a placed, morphed model) to fit the `target` markers
 /// (world frame, protocol order) that are `measured`, keeping every segment's length and
 /// shape; the segments below a limb follow it, and the model's marker positions are
@@ -204,71 +347,10 @@ pub fn fit_limbs(
     if canonical.segments.len() != n {
         return;
     }
-    let rot =
-        |m: &Canonical, i: usize| DQuat::from_mat3(&m.segments[i].parent_from_segment.matrix3);
     let mut relative: Vec<Option<DQuat>> = vec![None; n];
     for root in ROOTS {
-        let Some(r) = model.segment(root) else {
+        let Some((limb, theta)) = limb_problem(model, canonical, root, target, measured) else {
             continue;
-        };
-        let mut inside = vec![false; n];
-        inside[r] = true;
-        let mut segments = vec![r];
-        for i in r + 1..n {
-            if let Some(p) = model.segments[i].parent
-                && inside[p]
-            {
-                inside[i] = true;
-                segments.push(i);
-            }
-        }
-        let markers: Vec<(usize, DVec3, DVec3)> = model
-            .markers
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| measured.get(*i).copied().unwrap_or(false))
-            .filter_map(|(i, m)| {
-                let s = carrier(model, &m.anchor, m.position)?;
-                let t = target.get(i)?;
-                inside[s].then(|| {
-                    let local = model.segments[s]
-                        .world_from_segment
-                        .inverse()
-                        .transform_point3(m.position);
-                    (s, local, *t)
-                })
-            })
-            .collect();
-        if markers.len() < 3 {
-            continue;
-        }
-        // Each joint's turn from the canonical's angle, in the segment's frame, as placed.
-        let rest: Vec<DQuat> = segments.iter().map(|&s| rot(canonical, s)).collect();
-        let placed: Vec<DVec3> = segments
-            .iter()
-            .zip(&rest)
-            .map(|(&s, c)| (c.inverse() * rot(model, s)).normalize().to_scaled_axis())
-            .collect();
-        let prior = segments
-            .iter()
-            .zip(&placed)
-            .map(|(&s, p)| {
-                let kind = if root == "c7" {
-                    Joint::Neck
-                } else if FREE.contains(&model.segments[s].name.as_str()) {
-                    Joint::Free
-                } else {
-                    Joint::Hinge
-                };
-                kind.prior(*p)
-            })
-            .collect();
-        let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
-        let limb = Limb {
-            segments,
-            markers,
-            rest,
-            prior,
         };
         let theta = fit(model, &limb, theta);
         for (k, &s) in limb.segments.iter().enumerate() {
@@ -300,6 +382,39 @@ mod tests {
     use super::*;
     use crate::anim::pose::{Pose, baked};
     use crate::morph::posture::{angle_deg, joint_turns};
+
+    #[test]
+    fn the_jacobian_is_the_residuals_derivative() {
+        let c = crate::glb::test_canonical();
+        let target: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
+        let measured = vec![true; target.len()];
+        for root in ROOTS {
+            let (limb, theta) = limb_problem(c, c, root, &target, &measured).unwrap();
+            // Turns well away from zero, where the exponential's Jacobian is not the identity.
+            let theta: Vec<f64> = theta
+                .iter()
+                .enumerate()
+                .map(|(k, t)| t + 0.4 * ((k as f64) * 1.7).sin())
+                .collect();
+            let mut world = c.rest_transforms();
+            let r = residuals(c, &limb, &theta, &mut world);
+            let jac = jacobian(&limb, &theta, &world, r.len());
+            let h = 1e-6;
+            for (p, column) in jac.column_iter().enumerate() {
+                let mut t = theta.clone();
+                t[p] += h;
+                let rp = residuals(c, &limb, &t, &mut world);
+                for (k, (a, b)) in rp.iter().zip(&r).enumerate() {
+                    let fd = (a - b) / h;
+                    assert!(
+                        (fd - column[k]).abs() < 1e-4,
+                        "{root}: d r{k} / d theta{p}: {} analytic, {fd} by differences",
+                        column[k]
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn a_flexed_knee_and_hock_are_found_from_the_markers() {
