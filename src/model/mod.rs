@@ -200,6 +200,35 @@ impl Canonical {
         self.markers.iter().find(|m| m.id == id)
     }
 
+    /// A copy of every layer but the skin (left empty): what the component morph works
+    /// on, without copying the 85,000 vertices it does not read.
+    pub fn without_skin(&self) -> Canonical {
+        let Canonical {
+            name,
+            segments,
+            bones,
+            muscles,
+            tissues,
+            skin: _,
+            features,
+            markers,
+            zones,
+            morph,
+        } = self;
+        Canonical {
+            name: name.clone(),
+            segments: segments.clone(),
+            bones: bones.clone(),
+            muscles: muscles.clone(),
+            tissues: tissues.clone(),
+            skin: SkinMesh::default(),
+            features: features.clone(),
+            markers: markers.clone(),
+            zones: zones.clone(),
+            morph: morph.clone(),
+        }
+    }
+
     /// Rest world transforms of every segment, indexed like `segments`.
     pub fn rest_transforms(&self) -> Vec<DAffine3> {
         self.segments.iter().map(|s| s.world_from_segment).collect()

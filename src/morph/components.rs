@@ -6,7 +6,7 @@
 
 use super::hierarchy::Placement;
 use super::rules::{matches, muscle_weight};
-use crate::model::{Anchor, Canonical, Marker, MuscleSlice, SkinMesh};
+use crate::model::{Anchor, Canonical, Marker, MuscleSlice};
 use glam::{DAffine3, DMat3, DVec3};
 
 /// One conformational scale value as applied.
@@ -74,7 +74,8 @@ pub fn morphed_model(
             }
         }
     }
-    let mut out = model.clone();
+    // The skin is morphed by the next stage (§4); until then the morphed model has none.
+    let mut out = model.without_skin();
     for (i, s) in out.segments.iter_mut().enumerate() {
         s.world_from_segment = placement.frames[i];
         s.parent_from_segment = match s.parent {
@@ -200,7 +201,5 @@ pub fn morphed_model(
             }
         })
         .collect();
-    // The skin is morphed by the next stage (§4); until then the morphed model has none.
-    out.skin = SkinMesh::default();
     out
 }
