@@ -169,16 +169,17 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         }
         // Walk up through parents whose primary child is the previous segment: a chain is
         // the main line of a column, never a side branch (the scapula hangs from T4, the
-        // sternum from T8; neither bends the thoracic chain).
+        // sternum from T8; neither bends the thoracic chain). Its ruled top end may branch
+        // off, though: the sacrum hangs from L6, whose main line is the lumbar chain.
         let mut path = vec![d];
         let mut a = model.segments[d].parent;
         let mut below = d;
         while let Some(p) = a {
-            if primary[p] != Some(below) {
-                a = None;
+            if rule_fit[p].is_some() {
                 break;
             }
-            if rule_fit[p].is_some() {
+            if primary[p] != Some(below) {
+                a = None;
                 break;
             }
             path.push(p);
@@ -302,5 +303,42 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
         frames,
         scales,
         overall,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anim::pose::{Pose, baked};
+    use crate::morph::posture::turn_errors;
+
+    /// The canonical's markers on its components with segment `name` flexed by `rad`.
+    fn flexed(c: &Canonical, name: &str, rad: f64) -> (Canonical, Vec<DVec3>) {
+        let mut pose = Pose::rest(c);
+        pose.flex(c, c.segment(name).unwrap(), rad);
+        let turned = baked(c, &pose.world(c), c.skin.mesh.positions.clone());
+        let frames = turned.rest_transforms();
+        let shapes = turned.muscle_shapes(&frames);
+        let target = turned
+            .markers
+            .iter()
+            .map(|m| m.anchor.position(&frames, &shapes, &turned.tissues))
+            .collect();
+        (turned, target)
+    }
+
+    #[test]
+    fn a_croup_turned_at_the_lumbosacral_joint_bends_the_sacrum_not_the_tail_root() {
+        let c = crate::glb::test_canonical();
+        let (truth, target) = flexed(c, "s1", 0.2);
+        let canon: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
+        let model = super::super::components::morphed_model(c, &place(c, &canon, &target), &[]);
+        let err = turn_errors(&model, &truth, c);
+        let cd1 = c.segment("cd1").unwrap();
+        assert!(
+            err[cd1] < 3.0,
+            "the tail root's turn is {:.1}° off",
+            err[cd1]
+        );
     }
 }
