@@ -1,5 +1,6 @@
 //! The flag counts of docs/skin-morph.md: on 4 presets × 5 seeds, clean sets, one marker
-//! moved 8 cm, and a left/right pair swapped. Run: `cargo run --release --example flag_counts`.
+//! moved 8 cm (each one not flagged is named), and a left/right pair swapped. Run:
+//! `cargo run --release --example flag_counts`.
 
 use canter::morph::skin::{SkinOptions, SkinRbf};
 use canter::report::{self, Flagging, MarkerFit};
@@ -50,6 +51,14 @@ fn main() -> anyhow::Result<()> {
                 .filter(|(k, r)| *k != i && r.flagged)
                 .count();
             hit += rows[i].flagged as usize;
+            if !rows[i].flagged {
+                let loo = rows[i].loo_residual_m.unwrap_or(f64::NAN);
+                println!(
+                    "  {preset:?} seed {seed}: {} moved 8 cm, not flagged (left out, {:.1} cm from the others' prediction)",
+                    ids[i].id,
+                    100.0 * loo
+                );
+            }
             extra += (others > 1) as usize;
             let lefts: Vec<usize> = (0..89).filter(|&k| ids[k].id.starts_with("l_")).collect();
             let a = lefts[(rng.next_u64() % lefts.len() as u64) as usize];

@@ -79,6 +79,40 @@ fn markers_place_every_joint_within_1_5_percent_and_ruled_ones_within_1_percent(
 }
 
 #[test]
+fn a_standing_pony_keeps_its_pasterns_from_folding_against_its_hooves() {
+    // The pony's short digits differ from the canonical's in proportion; the two markers
+    // of a pastern then pulled P2 one way and P3 the other. The worst pastern or hoof per
+    // set was 6.2-8.4° off (mean 7.0°) before the pastern joint held its flexion, 4.1-5.9°
+    // (mean 5.1°) after.
+    let c = canonical();
+    let worst: Vec<(String, f64)> = (1..=4)
+        .map(|seed| {
+            let o = SynthOptions {
+                preset: Preset::Pony,
+                seed,
+                noise: 0.001,
+                scale: 1.0,
+            };
+            let s = synth(&c, &o);
+            let pts: Vec<Option<DVec3>> = s.markers.iter().map(|p| Some(*p)).collect();
+            let m = canter::morph::from_markers(&c, &pts).expect("morph");
+            let err = canter::morph::posture::turn_errors(&m.model, &s.truth, &c);
+            c.segments
+                .iter()
+                .zip(err)
+                .filter(|(g, _)| g.name.ends_with("_p2") || g.name.ends_with("_p3"))
+                .map(|(g, e)| (g.name.clone(), e))
+                .fold((String::new(), 0.0), |a, b| if b.1 > a.1 { b } else { a })
+        })
+        .collect();
+    let mean = worst.iter().map(|w| w.1).sum::<f64>() / worst.len() as f64;
+    assert!(
+        mean < 5.6,
+        "worst pastern or hoof per set, degrees: {worst:?}"
+    );
+}
+
+#[test]
 fn missing_markers_are_estimated_and_listed() {
     let c = canonical();
     let s = synth(

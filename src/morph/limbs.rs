@@ -10,7 +10,9 @@
 //! the canonical's joint angle. The shoulder, the hip and the scapula on the thorax turn
 //! freely; the joints below are hinges (elbow, carpus, fetlock, pastern, coffin; stifle,
 //! hock): they flex freely about their axis, while a turn off it is held near the
-//! canonical's, so the few markers of a short segment cannot twist it. The neck's links
+//! canonical's, so the few markers of a short segment cannot twist it. The pastern joint,
+//! whose range is the least, holds its flexion near the canonical's ([`PASTERN`]), so its
+//! two markers do not fold it against the coffin joint. The neck's links
 //! keep the bend the hierarchy placed (from its end joints' markers) as their prior.
 
 use crate::model::{Anchor, Canonical};
@@ -26,6 +28,17 @@ const PRIOR: f64 = 0.01;
 
 /// Weight of the prior on a hinge's turn off its axis (1° costs as much as 3.5 mm).
 const HINGE: f64 = 0.2;
+
+/// Weight of the prior on the pastern joint's flexion (P2 on P1) toward the canonical's
+/// angle. It is the hinge of least range, about 11-13° over a stride against 43-76° for
+/// the coffin, fetlock and carpus (horse-anatomy §1.4, §5.2), and the two markers of the
+/// short pastern cannot tell its flexion from the coffin's.
+const PASTERN: f64 = 0.02;
+
+/// Where a marker's residual starts to count linearly (canonical metres, scaled with the
+/// animal): beyond 3 cm, more than a clean posed set's worst fit (the elbow's 2 cm), it is
+/// more likely misplaced than the limb turned.
+const ROBUST: f64 = 0.03;
 
 /// The limb segments whose joint turns freely.
 const FREE: [&str; 6] = [
@@ -49,6 +62,9 @@ enum Joint {
     /// `canonical::segment_frame`) weakly toward the placed angle, the rest firmly toward
     /// the canonical's.
     Hinge,
+    /// The pastern joint (P2 on P1): a hinge whose flexion is held toward the canonical's
+    /// angle ([`PASTERN`]).
+    Pastern,
     /// The neck and head: weakly toward the placed bend.
     Neck,
 }
@@ -63,6 +79,7 @@ impl Joint {
                 DVec3::new(PRIOR, HINGE, HINGE),
                 DVec3::new(placed.x, 0.0, 0.0),
             ),
+            Joint::Pastern => (DVec3::new(PASTERN, HINGE, HINGE), DVec3::ZERO),
             Joint::Neck => (DVec3::splat(PRIOR), placed),
         }
     }
@@ -79,6 +96,9 @@ struct Limb {
     prior: Vec<(DVec3, DVec3)>,
     /// Per segment: the index (in `segments`) of its parent within the limb.
     parent: Vec<Option<usize>>,
+    /// A marker residual beyond this (metres) counts linearly, not squared (Huber), so one
+    /// misplaced marker cannot bend the limb to itself.
+    robust: f64,
 }
 
 impl Limb {
@@ -220,13 +240,42 @@ impl Normal {
 /// Fits one limb from the turns `theta` (the placed hierarchy's); returns the turns.
 fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     let mut world = model.rest_transforms();
-    let cost = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let markers = 3 * limb.markers.len();
+    // Huber's cost: a marker's residual counts in full up to `robust`, beyond it linearly.
+    let cost = |r: &[f64]| {
+        let (m, prior) = r.split_at(markers);
+        let huber: f64 = m
+            .chunks(3)
+            .map(|d| {
+                let x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if x <= limb.robust {
+                    x * x
+                } else {
+                    limb.robust * (2.0 * x - limb.robust)
+                }
+            })
+            .sum();
+        huber + prior.iter().map(|x| x * x).sum::<f64>()
+    };
     let mut r = residuals(model, limb, &theta, &mut world);
     let mut c = cost(&r);
     let mut mu = 1e-3;
     for _ in 0..STEPS {
         frames(model, limb, &theta, &mut world);
-        let normal = Normal::of(&jacobian(limb, &theta, &world, r.len()), &r);
+        // Iteratively reweighted: a marker beyond `robust` weighs robust / residual.
+        let mut jac = jacobian(limb, &theta, &world, r.len());
+        let mut weighted = r.clone();
+        for (m, d) in r[..markers].chunks(3).enumerate() {
+            let x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if x > limb.robust {
+                let w = (limb.robust / x).sqrt();
+                for (row, v) in weighted.iter_mut().enumerate().skip(3 * m).take(3) {
+                    *v *= w;
+                    jac.row_mut(row).scale_mut(w);
+                }
+            }
+        }
+        let normal = Normal::of(&jac, &weighted);
         let mut improved = false;
         for _ in 0..6 {
             let Some(d) = normal.step(mu) else { break };
@@ -305,10 +354,13 @@ fn limb_problem(
         .iter()
         .zip(&placed)
         .map(|(&s, p)| {
+            let name = model.segments[s].name.as_str();
             let kind = if root == "c7" {
                 Joint::Neck
-            } else if FREE.contains(&model.segments[s].name.as_str()) {
+            } else if FREE.contains(&name) {
                 Joint::Free
+            } else if name.ends_with("_p2") {
+                Joint::Pastern
             } else {
                 Joint::Hinge
             };
@@ -323,12 +375,19 @@ fn limb_problem(
             segments.iter().position(|&x| x == p)
         })
         .collect();
+    let size = model.body_length() / canonical.body_length();
     let limb = Limb {
         segments,
         markers,
         rest,
         prior,
         parent,
+        robust: ROBUST
+            * if size.is_finite() && size > 0.0 {
+                size
+            } else {
+                1.0
+            },
     };
     Some((limb, theta))
 }
@@ -414,6 +473,33 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn one_misplaced_marker_does_not_bend_its_leg_to_itself() {
+        let c = crate::glb::test_canonical();
+        let mut target: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
+        let moved = c
+            .markers
+            .iter()
+            .position(|m| m.id == "r_fore_pastern")
+            .unwrap();
+        target[moved] += DVec3::new(0.0, 0.0, -0.08);
+        let mut model = c.clone();
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
+        let (worst, id) = model
+            .markers
+            .iter()
+            .zip(&target)
+            .enumerate()
+            .filter(|(i, _)| *i != moved)
+            .map(|(_, (m, t))| (m.position.distance(*t), &m.id))
+            .fold(
+                (0.0, &c.markers[0].id),
+                |a, b| if b.0 > a.0 { b } else { a },
+            );
+        // 2.0 cm with every residual squared.
+        assert!(worst < 0.017, "{id} pulled {:.1} cm away", worst * 100.0);
     }
 
     #[test]
