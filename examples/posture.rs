@@ -49,9 +49,9 @@ fn main() -> anyhow::Result<()> {
         ));
     }
     println!(
-        "| posture | preset | marker r.m.s. % | joint angle max ° (segment) | skin mean % | skin p99 % | torn | new folds | max edge ratio | flagged |"
+        "| posture | preset | marker r.m.s. % | joint angle max ° (segment) | joint angle r.m.s. ° | skin mean % | skin p99 % | torn | new folds | max edge ratio | flagged |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, posture, preset, seed) in cases {
         if only.as_ref().is_some_and(|o| !name.starts_with(o.as_str())) {
             continue;
@@ -110,9 +110,14 @@ fn main() -> anyhow::Result<()> {
             (t.joint_angle_deg.clone(), t.skin_distance_pct)
         });
         println!(
-            "| {name} | {preset:?} | {:.2} | {} | {} | {} | {} | {} | {:.2} | {} |",
+            "| {name} | {preset:?} | {:.2} | {} | {} | {} | {} | {} | {} | {:.2} | {} |",
             run.report.rms_marker_error_pct,
-            angle.map_or("-".into(), |a| format!("{:.1} ({})", a.worst.1, a.worst.0)),
+            angle
+                .as_ref()
+                .map_or("-".into(), |a| format!("{:.1} ({})", a.worst.1, a.worst.0)),
+            angle
+                .as_ref()
+                .map_or("-".into(), |a| format!("{:.1}", a.rms)),
             dist.map_or("-".into(), |d| format!("{:.2}", d.mean)),
             dist.map_or("-".into(), |d| format!("{:.2}", d.p99)),
             q.torn_edges,
