@@ -309,21 +309,16 @@ pub fn place(model: &Canonical, canonical: &[DVec3], target: &[DVec3]) -> Placem
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::anim::pose::{Pose, baked};
+    use crate::anim::pose::Pose;
     use crate::morph::posture::turn_errors;
 
-    /// The canonical's markers on its components with segment `name` flexed by `rad`.
+    /// The canonical with segment `name` flexed by `rad`, and its markers on its components.
     fn flexed(c: &Canonical, name: &str, rad: f64) -> (Canonical, Vec<DVec3>) {
         let mut pose = Pose::rest(c);
         pose.flex(c, c.segment(name).unwrap(), rad);
-        let turned = baked(c, &pose.world(c), c.skin.mesh.positions.clone());
-        let frames = turned.rest_transforms();
-        let shapes = turned.muscle_shapes(&frames);
-        let target = turned
-            .markers
-            .iter()
-            .map(|m| m.anchor.position(&frames, &shapes, &turned.tissues))
-            .collect();
+        let mut turned = c.clone();
+        turned.set_frames(&pose.world(c));
+        let target = turned.markers.iter().map(|m| m.position).collect();
         (turned, target)
     }
 

@@ -188,13 +188,13 @@ fn jacobian(limb: &Limb, theta: &[f64], world: &[DAffine3], rows: usize) -> nalg
     let turns: Vec<glam::DMat3> = (0..limb.segments.len())
         .map(|k| right_jacobian(DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2])))
         .collect();
+    let inverse: Vec<DAffine3> = limb.segments.iter().map(|&s| world[s].inverse()).collect();
     for (m, &(s, local, _)) in limb.markers.iter().enumerate() {
         let p = world[s].transform_point3(local);
         for k in limb.turning(m) {
-            let frame = world[limb.segments[k]];
-            let y = frame.inverse().transform_point3(p);
+            let y = inverse[k].transform_point3(p);
             for c in 0..3 {
-                let d = frame.matrix3 * turns[k].col(c).cross(y);
+                let d = world[limb.segments[k]].matrix3 * turns[k].col(c).cross(y);
                 for (row, v) in [d.x, d.y, d.z].into_iter().enumerate() {
                     jac[(3 * m + row, 3 * k + c)] = v;
                 }
@@ -241,13 +241,14 @@ impl Normal {
 fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     let mut world = model.rest_transforms();
     let markers = 3 * limb.markers.len();
+    let distance = |d: &[f64]| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
     // Huber's cost: a marker's residual counts in full up to `robust`, beyond it linearly.
     let cost = |r: &[f64]| {
         let (m, prior) = r.split_at(markers);
         let huber: f64 = m
             .chunks(3)
-            .map(|d| {
-                let x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            .map(distance)
+            .map(|x| {
                 if x <= limb.robust {
                     x * x
                 } else {
@@ -265,8 +266,7 @@ fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
         // Iteratively reweighted: a marker beyond `robust` weighs robust / residual.
         let mut jac = jacobian(limb, &theta, &world, r.len());
         let mut weighted = r.clone();
-        for (m, d) in r[..markers].chunks(3).enumerate() {
-            let x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        for (m, x) in r[..markers].chunks(3).map(distance).enumerate() {
             if x > limb.robust {
                 let w = (limb.robust / x).sqrt();
                 for (row, v) in weighted.iter_mut().enumerate().skip(3 * m).take(3) {
