@@ -119,11 +119,9 @@ impl Proportions {
     /// The warp from the canonical's world to the target's world.
     pub fn warp(&self, p: DVec3) -> DVec3 {
         // Limbs: a piecewise-linear map of height (cannon below 0.47 m, leg below 0.95 m).
-        let c = if p.x < 0.0 {
-            self.cannon * (1.0 + self.asymmetry)
-        } else {
-            self.cannon
-        };
+        // The right legs' extra length fades in across the midline (|x| < 5 cm), so the
+        // warp stays continuous under the belly and along the tail.
+        let c = self.cannon * (1.0 + self.asymmetry * smoothstep(0.05, -0.05, p.x));
         let (y1, y2) = (0.47, 0.95);
         let (f1, f2) = (y1 * c * self.legs, y2 * self.legs);
         let y = if p.y < y1 {
@@ -133,10 +131,12 @@ impl Proportions {
         } else {
             f2 + (p.y - y2)
         };
-        // The left fore leg stands ahead of square (a shear of the lower limb).
+        // The left fore leg stands ahead of square (a shear of the lower limb, faded in
+        // between the midline and the leg and between the barrel and the fore legs).
         let mut z = p.z;
-        if p.x > 0.03 && p.z > 0.3 && p.y < 1.0 {
-            z += self.stance * (1.0 - p.y / 1.0);
+        if p.y < 1.0 {
+            let reach = smoothstep(0.02, 0.07, p.x) * smoothstep(0.2, 0.4, p.z);
+            z += self.stance * (1.0 - p.y / 1.0) * reach;
         }
         let mut q = DVec3::new(p.x * self.width, y, 0.2 + (z - 0.2) * self.body);
         // The head grows about the atlanto-occipital joint.
@@ -152,6 +152,12 @@ impl Proportions {
         let d = |e: DVec3| (self.warp(p + e * h) - self.warp(p - e * h)) / (2.0 * h);
         DMat3::from_cols(d(DVec3::X), d(DVec3::Y), d(DVec3::Z))
     }
+}
+
+/// 0 at `e0`, 1 at `e1`, smooth between (either order).
+fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
 }
 
 /// SplitMix64: a small, seedable, reproducible generator (no global state).
@@ -392,4 +398,51 @@ pub fn warp_model(c: &Canonical, prop: &Proportions) -> Canonical {
         m.anchor = reattach(&m.anchor, m.position);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The warp is a smooth map: no point moves more than a few times as far as a tiny
+    /// step of it, anywhere in the body's box, the midline and the fore legs' edge
+    /// included. A jump there stretched the tail's tissue eightfold on a draft horse.
+    #[test]
+    fn the_warp_has_no_jumps() {
+        let mut rng = Rng::new(7);
+        for preset in [Preset::Pony, Preset::Riding, Preset::Draft, Preset::Random] {
+            let mut prop = Proportions::of(preset, &mut rng);
+            prop.asymmetry = 0.015;
+            prop.stance = 0.06;
+            let mut worst = 0.0f64;
+            for ix in -40..=40 {
+                for iy in 0..=40 {
+                    for iz in -30..=30 {
+                        let p = DVec3::new(ix as f64 * 0.01, iy as f64 * 0.05, iz as f64 * 0.05);
+                        let j = prop.jacobian(p);
+                        let stretch = [DVec3::X, DVec3::Y, DVec3::Z]
+                            .iter()
+                            .map(|e| (j * *e).length())
+                            .fold(0.0, f64::max);
+                        worst = worst.max(stretch / prop.size);
+                    }
+                }
+            }
+            assert!(worst < 2.5, "{preset:?}: stretch {worst:.2}");
+        }
+    }
+
+    /// Every tissue of a warped draft horse grows by about its proportions, not more.
+    #[test]
+    fn a_draft_horses_tissue_grows_with_its_proportions() {
+        let c = crate::glb::test_canonical();
+        let prop = Proportions::of(Preset::Draft, &mut Rng::new(1));
+        let w = warp_model(c, &prop);
+        for (t, o) in w.tissues.iter().zip(&c.tissues) {
+            for k in 0..3 {
+                let r = t.radii[k] / o.radii[k] / prop.size;
+                assert!((0.85..1.35).contains(&r), "{}: radius {k} ×{r:.2}", t.name);
+            }
+        }
+    }
 }
