@@ -8,7 +8,7 @@
 //! instead of crushing a few edges; the region's rim stays put, so the shape around is
 //! kept (and so do vertices the caller pins, such as markers pinned to measured points).
 
-use super::skin_quality::{SkinCheck, SkinQuality, TEAR_RATIO};
+use super::skin_quality::{Inspection, SkinCheck, SkinQuality, TEAR_RATIO};
 use crate::geometry::TriMesh;
 use glam::{DMat3, DQuat, DVec3};
 use rayon::prelude::*;
@@ -20,6 +20,12 @@ pub const SUSPECT_SPREAD: f64 = 0.6 * TEAR_RATIO;
 /// Rings of neighbours around the suspects that are relaxed, on each of the rounds (each
 /// round only if the one before left something torn).
 const RINGS: [usize; 3] = [6, 12, 24];
+
+/// Passes of the rounds: each after the first starts again from the narrowest ring where
+/// an edge is still torn, since a region's rim stays put and a tear can sit just outside
+/// the last round's region (inside a 90° knee, one edge squashed 7x after the first and
+/// second passes, whole after the third). The skin with the fewest torn edges is kept.
+const PASSES: usize = 4;
 
 /// How far each global sweep moves a vertex towards where its neighbours put it: damped,
 /// since the undamped Jacobi sweep overshoots around a fold.
@@ -132,15 +138,39 @@ impl SkinRelax {
             ..Mended::default()
         };
         if positions.len() == self.rest.len() {
-            for (round, rings) in RINGS.into_iter().enumerate() {
-                if seen.suspects.is_empty() || (round > 0 && seen.quality.whole()) {
-                    break;
+            // The skin with the fewest torn edges so far, once a later pass has begun.
+            let mut best: Option<(Vec<DVec3>, Inspection)> = None;
+            for pass in 0..PASSES {
+                if pass > 0 {
+                    if seen.quality.torn_edges == 0 {
+                        break;
+                    }
+                    if best
+                        .as_ref()
+                        .is_none_or(|b| seen.quality.torn_edges < b.1.quality.torn_edges)
+                    {
+                        best = Some((positions.to_vec(), seen.clone()));
+                    }
+                    let (spread, folds) = looks_for(0);
+                    seen = check.inspect(positions, spread, folds);
                 }
-                let region = self.grow(&seen.suspects, rings);
-                done.relaxed += self.relax(positions, &region, pinned, seen.median_ratio, rings);
-                done.rounds += 1;
-                let (spread, folds) = looks_for(round + 1);
-                seen = check.inspect(positions, spread, folds);
+                for (round, rings) in RINGS.into_iter().enumerate() {
+                    if seen.suspects.is_empty() || (round > 0 && seen.quality.whole()) {
+                        break;
+                    }
+                    let region = self.grow(&seen.suspects, rings);
+                    done.relaxed +=
+                        self.relax(positions, &region, pinned, seen.median_ratio, rings);
+                    done.rounds += 1;
+                    let (spread, folds) = looks_for(round + 1);
+                    seen = check.inspect(positions, spread, folds);
+                }
+            }
+            if let Some((kept, was)) = best
+                && was.quality.torn_edges < seen.quality.torn_edges
+            {
+                positions.copy_from_slice(&kept);
+                seen = was;
             }
         }
         done.quality = seen.quality;
