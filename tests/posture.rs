@@ -25,12 +25,17 @@ fn rbf() -> &'static SkinRbf {
 /// A riding horse (`seed`, 1 mm noise) in the named `posture`, its skin built on a grid
 /// `coarse` times the spec's.
 fn posed(posture: &str, seed: u64, coarse: f64) -> Synth {
+    posed_as(Preset::Riding, posture, seed, coarse)
+}
+
+/// [`posed`] for any preset.
+fn posed_as(preset: Preset, posture: &str, seed: u64, coarse: f64) -> Synth {
     let spec = canter::spec::Spec::load(&root().join("canonical/horse")).unwrap();
     let resolved = spec.resolve().unwrap();
     let mut source = SkinSource::new(&resolved, &spec.creature.skin);
     source.cell *= coarse;
     let o = SynthOptions {
-        preset: Preset::Riding,
+        preset,
         seed,
         noise: 1e-3,
         scale: 1.0,
@@ -202,17 +207,20 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
         to_rest < 1.0 && to_unposed < 2.5,
         "rest state {to_rest:.2} % from the unposed morph's rest state, {to_unposed:.2} % from the unposed morph"
     );
-    // Standing square: left and right hooves level with each other.
+    // Standing square: every hoof where the unposed morph's rest state stands it, the
+    // posture gone. (Each leg is plumb, so a hoof's height is its leg's length: the morphs'
+    // fore legs differ by 7-11 mm left to right where the truth's differ by 1.4 mm, the
+    // same in both.)
     let hoof = |m: &canter::model::Canonical, n: &str| {
         m.segments[m.segment(n).unwrap()]
             .world_from_segment
             .translation
     };
-    for (l, r) in [("l_fore_p3", "r_fore_p3"), ("l_hind_p3", "r_hind_p3")] {
-        let (a, b) = (hoof(&rest, l), hoof(&rest, r));
+    for n in ["l_fore_p3", "r_fore_p3", "l_hind_p3", "r_hind_p3"] {
+        let (a, b) = (hoof(&rest, n), hoof(&unposed_rest, n));
         assert!(
-            (a.y - b.y).abs() < 0.01 && (a.z - b.z).abs() < 0.02,
-            "{l} {a} {r} {b}"
+            (a.y - b.y).abs() < 0.005 && (a.z - b.z).abs() < 0.02,
+            "{n}: {a} posed, {b} unposed"
         );
     }
 
@@ -310,13 +318,38 @@ fn a_turned_head_with_no_head_markers_flags_nothing_it_did_not_measure() {
 #[test]
 fn one_side_digitized_flags_nothing() {
     // The operator could reach only the left side of a horse with its head turned: every
-    // right-side marker is estimated from its twin, and nothing clean is flagged.
-    let s = posed("head-left", 3, 2.0);
+    // right-side marker is estimated from its twin, and nothing clean is flagged. The
+    // truth's skin is built on the spec's own grid: on one twice as coarse its brisket is
+    // blunter, and its manubrium 5 cm from where any morph puts it (flagged on six seeds
+    // of six, none on the spec's grid).
+    let s = posed("head-left", 3, 1.0);
     let run = morph(taking(&s, |id| !id.starts_with("r_")), "left side only");
     assert_eq!(run.report.estimated.len(), 39);
     assert!(
         run.report.flagged.is_empty(),
         "flagged {:?}",
         run.report.flagged
+    );
+}
+
+#[test]
+fn a_draft_standing_square_keeps_its_knees_straight() {
+    // The carpus carries one marker, the accessory carpal, 3.5 cm behind its axis: a few
+    // millimetres of conformation misfit there zig-zagged the left carpus 8.1° one way and
+    // the cannon 10.7° the other on this draft, whose truth stands within 0.5° of square;
+    // with the cannon's flexion tied to the carpus's, 2.9° and 4.8°.
+    let s = posed_as(Preset::Draft, "standing", 3, 1.0);
+    let run = morph(
+        s.markers.iter().map(|p| Some(*p)).collect(),
+        "standing draft",
+    );
+    let errors = canter::morph::posture::turn_errors(&run.morph.model, &s.truth, canonical());
+    let off: Vec<(&str, f64)> = ["l_carpus", "l_fore_cannon", "r_carpus", "r_fore_cannon"]
+        .into_iter()
+        .map(|n| (n, errors[canonical().segment(n).unwrap()]))
+        .collect();
+    assert!(
+        off.iter().all(|(_, e)| *e < 6.0),
+        "degrees from the truth: {off:?}"
     );
 }

@@ -40,6 +40,25 @@ const PASTERN: f64 = 0.02;
 /// more likely misplaced than the limb turned.
 const ROBUST: f64 = 0.03;
 
+/// Weight of the prior that ties a distal carpal or tarsal joint's flexion to its share of
+/// the proximal one's ([`FOLLOWS`]), metres of marker residual per radian. The carpus
+/// carries one marker (the accessory carpal, 3.5 cm behind its axis), so with the weak
+/// hinge prior a few millimetres of conformation misfit there zig-zagged it 8° one way
+/// and the cannon 11° the other on a horse standing square.
+const COUPLED: f64 = 0.05;
+
+/// Segments whose flexion on their parent follows a share of the parent's flexion on its
+/// own parent: the fore cannon on the carpus (the middle carpal joint takes about half
+/// the antebrachiocarpal's flexion, as in `anim::gait`), the hind cannon on the tarsus
+/// (the intertarsal and tarsometatarsal joints are low-motion; the tarsocrural takes
+/// almost all of the hock's flexion: horse-anatomy §1.2, §1.3).
+const FOLLOWS: [(&str, f64); 4] = [
+    ("l_fore_cannon", 0.5),
+    ("r_fore_cannon", 0.5),
+    ("l_hind_cannon", 0.0),
+    ("r_hind_cannon", 0.0),
+];
+
 /// The limb segments whose joint turns freely.
 const FREE: [&str; 6] = [
     "l_scapula",
@@ -54,7 +73,7 @@ const FREE: [&str; 6] = [
 const STEPS: usize = 12;
 
 /// How a joint's turn is held when its markers say little.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum Joint {
     /// Shoulder, hip, scapula: weakly toward the canonical's angle.
     Free,
@@ -67,6 +86,8 @@ enum Joint {
     Pastern,
     /// The neck and head: weakly toward the placed bend.
     Neck,
+    /// A hinge whose flexion is held toward `share` times its parent's ([`COUPLED`]).
+    Follows { share: f64 },
 }
 
 impl Joint {
@@ -81,6 +102,7 @@ impl Joint {
             ),
             Joint::Pastern => (DVec3::new(PASTERN, HINGE, HINGE), DVec3::ZERO),
             Joint::Neck => (DVec3::splat(PRIOR), placed),
+            Joint::Follows { .. } => (DVec3::new(COUPLED, HINGE, HINGE), DVec3::ZERO),
         }
     }
 }
@@ -94,6 +116,9 @@ struct Limb {
     rest: Vec<DQuat>,
     /// Per segment: the prior's weights along the frame axes, and the turn it holds to.
     prior: Vec<(DVec3, DVec3)>,
+    /// Per segment: (index in `segments` of its parent, share) when its flexion prior holds
+    /// it toward that share of the parent's flexion rather than toward a fixed angle.
+    follows: Vec<Option<(usize, f64)>>,
     /// Per segment: the index (in `segments`) of its parent within the limb.
     parent: Vec<Option<usize>>,
     /// A marker residual beyond this (metres) counts linearly, not squared (Huber), so one
@@ -156,7 +181,11 @@ fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine
         r.extend([d.x, d.y, d.z]);
     }
     for (k, (w, to)) in limb.prior.iter().enumerate() {
-        let d = (DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]) - *to) * *w;
+        let mut d = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]) - *to;
+        if let Some((j, share)) = limb.follows[k] {
+            d.x -= share * theta[3 * j];
+        }
+        let d = d * *w;
         r.extend([d.x, d.y, d.z]);
     }
     r
@@ -205,6 +234,9 @@ fn jacobian(limb: &Limb, theta: &[f64], world: &[DAffine3], rows: usize) -> nalg
     for (k, (w, _)) in limb.prior.iter().enumerate() {
         for c in 0..3 {
             jac[(prior + 3 * k + c, 3 * k + c)] = w[c];
+        }
+        if let Some((j, share)) = limb.follows[k] {
+            jac[(prior + 3 * k, 3 * j)] = -share * w.x;
         }
     }
     jac
@@ -350,37 +382,49 @@ fn limb_problem(
         .zip(&rest)
         .map(|(&s, c)| (c.inverse() * rot(model, s)).normalize().to_scaled_axis())
         .collect();
-    let prior = segments
-        .iter()
-        .zip(&placed)
-        .map(|(&s, p)| {
-            let name = model.segments[s].name.as_str();
-            let kind = if root == "c7" {
-                Joint::Neck
-            } else if FREE.contains(&name) {
-                Joint::Free
-            } else if name.ends_with("_p2") {
-                Joint::Pastern
-            } else {
-                Joint::Hinge
-            };
-            kind.prior(*p)
-        })
-        .collect();
-    let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
-    let parent = segments
+    let parent: Vec<Option<usize>> = segments
         .iter()
         .map(|&s| {
             let p = model.segments[s].parent?;
             segments.iter().position(|&x| x == p)
         })
         .collect();
+    let kinds: Vec<Joint> = segments
+        .iter()
+        .zip(&parent)
+        .map(|(&s, up)| {
+            let name = model.segments[s].name.as_str();
+            let follows = FOLLOWS.iter().find(|(n, _)| *n == name);
+            match follows {
+                _ if root == "c7" => Joint::Neck,
+                _ if FREE.contains(&name) => Joint::Free,
+                Some(&(_, share)) if up.is_some() => Joint::Follows { share },
+                _ if name.ends_with("_p2") => Joint::Pastern,
+                _ => Joint::Hinge,
+            }
+        })
+        .collect();
+    let prior = kinds
+        .iter()
+        .zip(&placed)
+        .map(|(k, p)| k.prior(*p))
+        .collect();
+    let follows = kinds
+        .iter()
+        .zip(&parent)
+        .map(|(k, up)| match (k, up) {
+            (Joint::Follows { share }, Some(j)) => Some((*j, *share)),
+            _ => None,
+        })
+        .collect();
+    let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
     let size = model.body_length() / canonical.body_length();
     let limb = Limb {
         segments,
         markers,
         rest,
         prior,
+        follows,
         parent,
         robust: ROBUST
             * if size.is_finite() && size > 0.0 {
@@ -506,7 +550,11 @@ mod tests {
     fn a_flexed_knee_and_hock_are_found_from_the_markers() {
         let c = crate::glb::test_canonical();
         let mut pose = Pose::rest(c);
+        // The knee flexed 51°, two thirds at the antebrachiocarpal joint and a third at
+        // the middle carpal, as a horse flexes it (`COUPLED`: flexed at the first alone,
+        // it is found 6.6° off).
         pose.flex(c, c.segment("l_carpus").unwrap(), -0.6);
+        pose.flex(c, c.segment("l_fore_cannon").unwrap(), -0.3);
         pose.flex(c, c.segment("r_tarsus").unwrap(), -0.4);
         pose.flex(c, c.segment("r_humerus").unwrap(), 0.3);
         let turned = baked(c, &pose.world(c), c.skin.mesh.positions.clone());
@@ -524,6 +572,7 @@ mod tests {
         let (got, want) = (joint_turns(&model, c), joint_turns(&turned, c));
         for name in [
             "l_carpus",
+            "l_fore_cannon",
             "r_tarsus",
             "r_humerus",
             "l_humerus",

@@ -193,7 +193,12 @@ impl Posture {
                 turn("l_radius", TurnAxis::Flex, -25.0),
                 turn("r_tarsus", TurnAxis::Flex, -20.0),
             ],
-            "knee-flexed" => vec![turn("l_carpus", TurnAxis::Flex, -90.0)],
+            // The carpus flexed 90°: two thirds at the antebrachiocarpal joint, a third at
+            // the middle carpal (horse-anatomy §1.2; the walk's split, `anim::gait`).
+            "knee-flexed" => vec![
+                turn("l_carpus", TurnAxis::Flex, -60.0),
+                turn("l_fore_cannon", TurnAxis::Flex, -30.0),
+            ],
             "hock-flexed" => vec![
                 turn("r_tibia", TurnAxis::Flex, 20.0),
                 turn("r_tarsus", TurnAxis::Flex, -70.0),
