@@ -422,7 +422,7 @@ impl Walk {
                     solved[j]
                 } else {
                     let s = (j - stance_n) as f64 / swing_n.max(1) as f64;
-                    let s = s * s * (3.0 - 2.0 * s);
+                    let s = crate::geometry::smoothstep(0.0, 1.0, s);
                     lift.lerp(land, s)
                 };
             }

@@ -12,3 +12,23 @@ pub mod shapes;
 
 pub use bvh::{Bvh, ClosestPoint, RayHit};
 pub use mesh::{MeshTopology, TriMesh};
+
+/// Hermite ramp: 0 at `e0`, 1 at `e1` (either order), smooth between.
+pub fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::smoothstep;
+
+    #[test]
+    fn smoothstep_ramps_either_way_and_clamps() {
+        assert_eq!(smoothstep(0.0, 2.0, -1.0), 0.0);
+        assert_eq!(smoothstep(0.0, 2.0, 1.0), 0.5);
+        assert_eq!(smoothstep(0.0, 2.0, 3.0), 1.0);
+        assert_eq!(smoothstep(2.0, 0.0, 0.0), 1.0);
+        assert!((smoothstep(2.0, 0.0, 0.5) - (1.0 - smoothstep(0.0, 2.0, 0.5))).abs() < 1e-12);
+    }
+}

@@ -90,8 +90,7 @@ pub fn seam_shares(skin: &SkinMesh, band: f64) -> Vec<Vec<(usize, f64)>> {
             if d > band || other == usize::MAX || band <= 0.0 {
                 return vec![(zone(v), 1.0)];
             }
-            let t = (d / band).clamp(0.0, 1.0);
-            let own = 0.5 + 0.5 * t * t * (3.0 - 2.0 * t);
+            let own = 0.5 + 0.5 * crate::geometry::smoothstep(0.0, band, d);
             vec![(zone(v), own), (other, 1.0 - own)]
         })
         .collect()

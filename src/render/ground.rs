@@ -13,15 +13,10 @@ use glam::DVec3;
 use super::View;
 use super::camera::Frame;
 use super::raster::{ColorLut, PixelRect, Target};
+use crate::geometry::smoothstep;
 
 /// Colour the ground cue darkens toward.
 const GROUND_TINT: [u8; 3] = [40, 46, 58];
-
-/// Hermite ramp from 0 at `e0` to 1 at `e1`.
-fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
-    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
-    t * t * (3.0 - 2.0 * t)
-}
 
 /// Paints the ground cue for `view` into `target`; `ss` is the supersampling factor.
 pub(super) fn draw(target: &mut Target, frame: &Frame, view: View, ss: f64, lut: &ColorLut) {

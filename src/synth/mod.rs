@@ -13,7 +13,7 @@ pub mod posed;
 pub mod posture;
 
 use crate::canonical::segment_frame;
-use crate::geometry::TriMesh;
+use crate::geometry::{TriMesh, smoothstep};
 use crate::model::{Anchor, Canonical};
 use crate::morph::fit::Similarity;
 use glam::{DAffine3, DMat3, DQuat, DVec3};
@@ -152,12 +152,6 @@ impl Proportions {
         let d = |e: DVec3| (self.warp(p + e * h) - self.warp(p - e * h)) / (2.0 * h);
         DMat3::from_cols(d(DVec3::X), d(DVec3::Y), d(DVec3::Z))
     }
-}
-
-/// 0 at `e0`, 1 at `e1`, smooth between (either order).
-fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
-    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
-    t * t * (3.0 - 2.0 * t)
 }
 
 /// SplitMix64: a small, seedable, reproducible generator (no global state).
