@@ -5,6 +5,7 @@
 //! The curves are [R]/[D] in the reference: reconstructed to match published peaks and
 //! ranges, not digitised from one study.
 
+use crate::morph::limbs::MIDDLE_CARPAL_SHARE;
 use faer::Mat;
 use faer::linalg::solvers::Solve;
 
@@ -188,7 +189,13 @@ pub const JOINTS: [GaitJoint; 12] = [
     GaitJoint {
         name: "carpus",
         fore: true,
-        segments: &[("carpus", 2.0 / 3.0), ("fore_cannon", 1.0 / 3.0)],
+        segments: &[
+            ("carpus", 1.0 / (1.0 + MIDDLE_CARPAL_SHARE)),
+            (
+                "fore_cannon",
+                MIDDLE_CARPAL_SHARE / (1.0 + MIDDLE_CARPAL_SHARE),
+            ),
+        ],
         forward: 1.0,
         standing: 180.0,
     },

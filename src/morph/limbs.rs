@@ -47,17 +47,16 @@ const ROBUST: f64 = 0.03;
 /// and the cannon 11° the other on a horse standing square.
 const COUPLED: f64 = 0.05;
 
-/// Segments whose flexion on their parent follows a share of the parent's flexion on its
-/// own parent: the fore cannon on the carpus (the middle carpal joint takes about half
-/// the antebrachiocarpal's flexion, as in `anim::gait`), the hind cannon on the tarsus
-/// (the intertarsal and tarsometatarsal joints are low-motion; the tarsocrural takes
-/// almost all of the hock's flexion: horse-anatomy §1.2, §1.3).
-const FOLLOWS: [(&str, f64); 4] = [
-    ("l_fore_cannon", 0.5),
-    ("r_fore_cannon", 0.5),
-    ("l_hind_cannon", 0.0),
-    ("r_hind_cannon", 0.0),
-];
+/// The middle carpal joint's flexion as a share of the antebrachiocarpal's: most of the
+/// knee's flexion is in those two, about two thirds in the first (horse-anatomy §1.2).
+/// The walk (`anim::gait`) and the knee-flexed target posture split the knee this way.
+pub const MIDDLE_CARPAL_SHARE: f64 = 0.5;
+
+/// Segments (either side) whose flexion on their parent follows a share of the parent's
+/// flexion on its own parent: the fore cannon on the carpus ([`MIDDLE_CARPAL_SHARE`]),
+/// the hind cannon on the tarsus (the intertarsal and tarsometatarsal joints are
+/// low-motion; the tarsocrural takes almost all of the hock's flexion, §1.3).
+const FOLLOWS: [(&str, f64); 2] = [("fore_cannon", MIDDLE_CARPAL_SHARE), ("hind_cannon", 0.0)];
 
 /// The limb segments whose joint turns freely.
 const FREE: [&str; 6] = [
@@ -114,11 +113,10 @@ struct Limb {
     markers: Vec<(usize, DVec3, DVec3)>,
     /// Per segment: the canonical's rotation relative to the parent.
     rest: Vec<DQuat>,
+    /// Per segment: how its joint is held.
+    kinds: Vec<Joint>,
     /// Per segment: the prior's weights along the frame axes, and the turn it holds to.
     prior: Vec<(DVec3, DVec3)>,
-    /// Per segment: (index in `segments` of its parent, share) when its flexion prior holds
-    /// it toward that share of the parent's flexion rather than toward a fixed angle.
-    follows: Vec<Option<(usize, f64)>>,
     /// Per segment: the index (in `segments`) of its parent within the limb.
     parent: Vec<Option<usize>>,
     /// A marker residual beyond this (metres) counts linearly, not squared (Huber), so one
@@ -127,6 +125,15 @@ struct Limb {
 }
 
 impl Limb {
+    /// For segment `k` whose flexion prior holds it toward a share of its parent's: the
+    /// parent's index in `segments` and the share.
+    fn follows(&self, k: usize) -> Option<(usize, f64)> {
+        match self.kinds[k] {
+            Joint::Follows { share } => Some((self.parent[k]?, share)),
+            _ => None,
+        }
+    }
+
     /// The limb's segments (indices in `segments`) that turn marker `m`'s segment: its own
     /// and its ancestors within the limb.
     fn turning(&self, m: usize) -> impl Iterator<Item = usize> + '_ {
@@ -182,7 +189,7 @@ fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine
     }
     for (k, (w, to)) in limb.prior.iter().enumerate() {
         let mut d = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]) - *to;
-        if let Some((j, share)) = limb.follows[k] {
+        if let Some((j, share)) = limb.follows(k) {
             d.x -= share * theta[3 * j];
         }
         let d = d * *w;
@@ -235,7 +242,7 @@ fn jacobian(limb: &Limb, theta: &[f64], world: &[DAffine3], rows: usize) -> nalg
         for c in 0..3 {
             jac[(prior + 3 * k + c, 3 * k + c)] = w[c];
         }
-        if let Some((j, share)) = limb.follows[k] {
+        if let Some((j, share)) = limb.follows(k) {
             jac[(prior + 3 * k, 3 * j)] = -share * w.x;
         }
     }
@@ -391,16 +398,19 @@ fn limb_problem(
         .collect();
     let kinds: Vec<Joint> = segments
         .iter()
-        .zip(&parent)
-        .map(|(&s, up)| {
+        .map(|&s| {
             let name = model.segments[s].name.as_str();
-            let follows = FOLLOWS.iter().find(|(n, _)| *n == name);
-            match follows {
-                _ if root == "c7" => Joint::Neck,
-                _ if FREE.contains(&name) => Joint::Free,
-                Some(&(_, share)) if up.is_some() => Joint::Follows { share },
-                _ if name.ends_with("_p2") => Joint::Pastern,
-                _ => Joint::Hinge,
+            let follows = FOLLOWS.iter().find(|(n, _)| name.ends_with(n));
+            if root == "c7" {
+                Joint::Neck
+            } else if FREE.contains(&name) {
+                Joint::Free
+            } else if let Some(&(_, share)) = follows {
+                Joint::Follows { share }
+            } else if name.ends_with("_p2") {
+                Joint::Pastern
+            } else {
+                Joint::Hinge
             }
         })
         .collect();
@@ -409,22 +419,14 @@ fn limb_problem(
         .zip(&placed)
         .map(|(k, p)| k.prior(*p))
         .collect();
-    let follows = kinds
-        .iter()
-        .zip(&parent)
-        .map(|(k, up)| match (k, up) {
-            (Joint::Follows { share }, Some(j)) => Some((*j, *share)),
-            _ => None,
-        })
-        .collect();
     let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
     let size = model.body_length() / canonical.body_length();
     let limb = Limb {
         segments,
         markers,
         rest,
+        kinds,
         prior,
-        follows,
         parent,
         robust: ROBUST
             * if size.is_finite() && size > 0.0 {

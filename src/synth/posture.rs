@@ -193,12 +193,19 @@ impl Posture {
                 turn("l_radius", TurnAxis::Flex, -25.0),
                 turn("r_tarsus", TurnAxis::Flex, -20.0),
             ],
-            // The carpus flexed 90°: two thirds at the antebrachiocarpal joint, a third at
-            // the middle carpal (horse-anatomy §1.2; the walk's split, `anim::gait`).
-            "knee-flexed" => vec![
-                turn("l_carpus", TurnAxis::Flex, -60.0),
-                turn("l_fore_cannon", TurnAxis::Flex, -30.0),
-            ],
+            // The carpus flexed 90° as a horse flexes it: 60° at the antebrachiocarpal
+            // joint, 30° at the middle carpal.
+            "knee-flexed" => {
+                let share = crate::morph::limbs::MIDDLE_CARPAL_SHARE;
+                vec![
+                    turn("l_carpus", TurnAxis::Flex, -90.0 / (1.0 + share)),
+                    turn(
+                        "l_fore_cannon",
+                        TurnAxis::Flex,
+                        -90.0 * share / (1.0 + share),
+                    ),
+                ]
+            }
             "hock-flexed" => vec![
                 turn("r_tibia", TurnAxis::Flex, 20.0),
                 turn("r_tarsus", TurnAxis::Flex, -70.0),
