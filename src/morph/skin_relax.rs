@@ -21,10 +21,11 @@ pub const SUSPECT_SPREAD: f64 = 0.6 * TEAR_RATIO;
 /// round only if the one before left something torn).
 const RINGS: [usize; 3] = [6, 12, 24];
 
-/// Passes of the rounds: each after the first starts again from the narrowest ring where
-/// an edge is still torn, since a region's rim stays put and a tear can sit just outside
-/// the last round's region (inside a 90° knee, one edge squashed 7x after the first and
-/// second passes, whole after the third). The skin with the fewest torn edges is kept.
+/// Passes of the rounds at most: each after the first starts again from the narrowest
+/// ring where an edge is still torn, since a region's rim stays put and a tear can sit
+/// just outside the last round's region (inside a draft's 90° knee one edge was 7.6x
+/// after the first pass, 4.2x after the second, whole after the third). A pass that does
+/// not make the skin better is undone, and ends the mend.
 const PASSES: usize = 4;
 
 /// How far each global sweep moves a vertex towards where its neighbours put it: damped,
@@ -101,6 +102,17 @@ fn nearest_rotation(m: DMat3) -> Option<DMat3> {
     r.is_finite().then_some(r)
 }
 
+/// What round `k` of a pass looks for: suspect edges and new folds, the last, widest
+/// round only edges still torn (a crease the rigid relaxation keeps folded would only grow
+/// the region).
+fn inspect_for(check: &SkinCheck, positions: &[DVec3], round: usize) -> Inspection {
+    if round + 1 >= RINGS.len() {
+        check.inspect(positions, TEAR_RATIO, false)
+    } else {
+        check.inspect(positions, SUSPECT_SPREAD, true)
+    }
+}
+
 impl SkinRelax {
     /// The neighbourhoods of `rest`.
     pub fn new(rest: &TriMesh) -> SkinRelax {
@@ -122,59 +134,57 @@ impl SkinRelax {
     /// Mends `positions` (the rest skin's vertex order) where `check` finds suspect edges
     /// or new folds; vertices flagged in `pinned` never move.
     pub fn mend(&self, check: &SkinCheck, positions: &mut [DVec3], pinned: &[bool]) -> Mended {
-        // What round `k` looks for: the last, widest round only where an edge is still
-        // torn (a crease the rigid relaxation keeps folded would only grow the region).
-        let looks_for = |k: usize| {
-            if k + 1 >= RINGS.len() {
-                (TEAR_RATIO, false)
-            } else {
-                (SUSPECT_SPREAD, true)
-            }
-        };
-        let (spread, folds) = looks_for(0);
-        let mut seen = check.inspect(positions, spread, folds);
+        let mut seen = inspect_for(check, positions, 0);
         let mut done = Mended {
             suspects: seen.suspects.len(),
             ..Mended::default()
         };
         if positions.len() == self.rest.len() {
-            // The skin with the fewest torn edges so far, once a later pass has begun.
-            let mut best: Option<(Vec<DVec3>, Inspection)> = None;
-            for pass in 0..PASSES {
-                if pass > 0 {
-                    if seen.quality.torn_edges == 0 {
-                        break;
-                    }
-                    if best
-                        .as_ref()
-                        .is_none_or(|b| seen.quality.torn_edges < b.1.quality.torn_edges)
-                    {
-                        best = Some((positions.to_vec(), seen.clone()));
-                    }
-                    let (spread, folds) = looks_for(0);
-                    seen = check.inspect(positions, spread, folds);
+            seen = self.rounds(check, positions, pinned, seen, &mut done);
+            // Where an edge is still torn, another pass, kept while it makes the skin
+            // better: fewer torn edges, or as many and the worst less so.
+            let worse = |a: &SkinQuality, b: &SkinQuality| {
+                (a.torn_edges, a.max_edge_ratio) >= (b.torn_edges, b.max_edge_ratio)
+            };
+            for _ in 1..PASSES {
+                if seen.quality.torn_edges == 0 {
+                    break;
                 }
-                for (round, rings) in RINGS.into_iter().enumerate() {
-                    if seen.suspects.is_empty() || (round > 0 && seen.quality.whole()) {
-                        break;
-                    }
-                    let region = self.grow(&seen.suspects, rings);
-                    done.relaxed +=
-                        self.relax(positions, &region, pinned, seen.median_ratio, rings);
-                    done.rounds += 1;
-                    let (spread, folds) = looks_for(round + 1);
-                    seen = check.inspect(positions, spread, folds);
+                let (kept, was, counts) = (positions.to_vec(), seen.quality, done);
+                let start = inspect_for(check, positions, 0);
+                seen = self.rounds(check, positions, pinned, start, &mut done);
+                if worse(&seen.quality, &was) {
+                    positions.copy_from_slice(&kept);
+                    seen.quality = was;
+                    done = counts;
+                    break;
                 }
-            }
-            if let Some((kept, was)) = best
-                && was.quality.torn_edges < seen.quality.torn_edges
-            {
-                positions.copy_from_slice(&kept);
-                seen = was;
             }
         }
         done.quality = seen.quality;
         done
+    }
+
+    /// The rounds of one pass ([`RINGS`]) from what `seen` found; returns what the last
+    /// inspection finds.
+    fn rounds(
+        &self,
+        check: &SkinCheck,
+        positions: &mut [DVec3],
+        pinned: &[bool],
+        mut seen: Inspection,
+        done: &mut Mended,
+    ) -> Inspection {
+        for (round, rings) in RINGS.into_iter().enumerate() {
+            if seen.suspects.is_empty() || (round > 0 && seen.quality.whole()) {
+                break;
+            }
+            let region = self.grow(&seen.suspects, rings);
+            done.relaxed += self.relax(positions, &region, pinned, seen.median_ratio, rings);
+            done.rounds += 1;
+            seen = inspect_for(check, positions, round + 1);
+        }
+        seen
     }
 
     /// The vertices of `region` that may move: not on its rim, not pinned.
