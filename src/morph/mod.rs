@@ -16,6 +16,7 @@ pub mod skin;
 pub mod skin_quality;
 pub mod skin_relax;
 pub mod tape;
+pub mod unpose;
 
 pub use components::AppliedScale;
 
@@ -210,23 +211,56 @@ fn place_components(
 }
 
 /// One pass of the component morph: the hierarchy placed, the components scaled, the
-/// limbs fitted. Returns the model, the overall scale and the applied scales.
+/// limbs fitted; where that finds the animal posed ([`unpose::is_posed`]), the same again
+/// on the markers unposed by that posture ([`unpose`]), posed back and fitted. Returns
+/// the model, the overall scale and the applied scales.
 fn place_once(
     canonical: &Canonical,
     canon: &[DVec3],
     aligned: &[DVec3],
     measured: &[bool],
 ) -> (Canonical, f64, Vec<AppliedScale>) {
-    let placement = hierarchy::place(canonical, canon, aligned);
+    let first = shape_and_fit(canonical, canon, aligned, measured, None);
+    if !measured.iter().any(|&m| m) || !unpose::is_posed(&first.0, canonical) {
+        return first;
+    }
+    let standing = unpose::unposed_markers(&first.0, canonical, aligned);
+    shape_and_fit(
+        canonical,
+        canon,
+        &standing,
+        measured,
+        Some((&first.0, aligned)),
+    )
+}
+
+/// The hierarchy placed on `shape_from`, the components scaled; then, given `pose`, turned
+/// into that model's posture; then the limbs fitted to the target markers (`shape_from`,
+/// or `pose`'s markers where given).
+fn shape_and_fit(
+    canonical: &Canonical,
+    canon: &[DVec3],
+    shape_from: &[DVec3],
+    measured: &[bool],
+    pose: Option<(&Canonical, &[DVec3])>,
+) -> (Canonical, f64, Vec<AppliedScale>) {
+    let placement = hierarchy::place(canonical, canon, shape_from);
     let dist = |pair: &[String; 2], pts: &[DVec3]| {
         let (a, b) = (align::index(&pair[0])?, align::index(&pair[1])?);
         Some(pts[a].distance(pts[b]))
     };
     let scales = components::rule_scales(canonical, placement.overall, &|pair| {
-        Some((dist(pair, aligned)?, dist(pair, canon)?))
+        Some((dist(pair, shape_from)?, dist(pair, canon)?))
     });
     let mut model = components::morphed_model(canonical, &placement, &scales);
-    limbs::fit_limbs(&mut model, canonical, aligned, measured);
+    let target = match pose {
+        Some((posed, target)) => {
+            model = unpose::posed_like(&model, posed);
+            target
+        }
+        None => shape_from,
+    };
+    limbs::fit_limbs(&mut model, canonical, target, measured);
     (model, placement.overall, scales)
 }
 
