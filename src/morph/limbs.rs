@@ -276,6 +276,40 @@ impl Normal {
     }
 }
 
+/// Huber's cost of the `measured` markers of `model` against `target` (world frame,
+/// protocol order): squared up to [`ROBUST`] (scaled with the animal), linear beyond.
+pub(crate) fn marker_cost(
+    model: &Canonical,
+    canonical: &Canonical,
+    target: &[DVec3],
+    measured: &[bool],
+) -> f64 {
+    let size = model.body_length() / canonical.body_length();
+    let robust = ROBUST
+        * if size.is_finite() && size > 0.0 {
+            size
+        } else {
+            1.0
+        };
+    model
+        .markers
+        .iter()
+        .zip(target)
+        .zip(measured)
+        .filter(|(_, m)| **m)
+        .map(|((k, t), _)| huber(k.position.distance(*t), robust))
+        .sum()
+}
+
+/// Huber's cost of a residual `x`: `x²` up to `robust`, linear beyond.
+fn huber(x: f64, robust: f64) -> f64 {
+    if x <= robust {
+        x * x
+    } else {
+        robust * (2.0 * x - robust)
+    }
+}
+
 /// Fits one limb from the turns `theta` (the placed hierarchy's); returns the turns.
 fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     let mut world = model.rest_transforms();
@@ -287,13 +321,7 @@ fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
         let huber: f64 = m
             .chunks(3)
             .map(distance)
-            .map(|x| {
-                if x <= limb.robust {
-                    x * x
-                } else {
-                    limb.robust * (2.0 * x - limb.robust)
-                }
-            })
+            .map(|x| huber(x, limb.robust))
             .sum();
         huber + prior.iter().map(|x| x * x).sum::<f64>()
     };

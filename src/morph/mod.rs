@@ -225,13 +225,22 @@ fn place_once(
         return first;
     }
     let standing = unpose::unposed_markers(&first.0, canonical, aligned);
-    shape_and_fit(
+    let again = shape_and_fit(
         canonical,
         canon,
         &standing,
         measured,
         Some((&first.0, aligned)),
-    )
+    );
+    // A misplaced marker can bend a joint as far as a posture does (a pastern moved 8 cm
+    // bends P2 75°); unposed by that bend, the rules misplace its neighbours. Such a pass
+    // fits the markers worse, and is dropped.
+    let cost = |m: &Canonical| limbs::marker_cost(m, canonical, aligned, measured);
+    if cost(&again.0) <= cost(&first.0) {
+        again
+    } else {
+        first
+    }
 }
 
 /// The hierarchy placed on `shape_from`, the components scaled; then, given `pose`, turned
