@@ -358,9 +358,9 @@ fn a_draft_standing_square_keeps_its_knees_straight() {
 fn a_hock_flexed_70_degrees_is_measured_across_the_joint() {
     // The hock's joint rule takes the malleolus, the point of hock and the splint head,
     // on both sides of the joint: flexed 70° their similarity fit averaged two turns and
-    // misplaced the hock, so the tarsus was found 29-34° short. The rules now also run on
-    // the markers unposed by the first fit's posture, where they see the leg they were
-    // written for.
+    // misplaced the hock, so the tarsus was found 28-34° short. The rules now also run on
+    // the markers unposed by the posture found, where they see the leg they were written
+    // for (riding 4.5°, random 8.3°; components' markers 0.49-0.50 %, 0.71 % before).
     let c = canonical();
     for (preset, seed) in [(Preset::Riding, 3), (Preset::Random, 12)] {
         let s = posed_as(preset, "hock-flexed", seed, 2.0);
@@ -371,12 +371,12 @@ fn a_hock_flexed_70_degrees_is_measured_across_the_joint() {
         let bl = m.model.body_length();
         let rms = 100.0 * m.marker_rms() / bl;
         assert!(
-            err[tarsus] < 22.0,
+            err[tarsus] < 12.0,
             "{preset:?}: r_tarsus {:.1}° off",
             err[tarsus]
         );
         assert!(
-            rms < 0.65,
+            rms < 0.6,
             "{preset:?}: components' markers r.m.s. {rms:.2} %"
         );
     }

@@ -212,8 +212,9 @@ fn place_components(
 
 /// One pass of the component morph: the hierarchy placed, the components scaled, the
 /// limbs fitted; where that finds the animal posed ([`unpose::is_posed`]), the same again
-/// on the markers unposed by that posture ([`unpose`]), posed back and fitted. Returns
-/// the model, the overall scale and the applied scales.
+/// on the markers unposed by the posture found ([`unpose`]), posed back and fitted, up to
+/// [`UNPOSE_PASSES`] times while the measured markers fit better. Returns the model, the
+/// overall scale and the applied scales.
 fn place_once(
     canonical: &Canonical,
     canon: &[DVec3],
@@ -224,24 +225,33 @@ fn place_once(
     if !measured.iter().any(|&m| m) || !unpose::is_posed(&first.0, canonical) {
         return first;
     }
-    let standing = unpose::unposed_markers(&first.0, canonical, aligned);
-    let again = shape_and_fit(
-        canonical,
-        canon,
-        &standing,
-        measured,
-        Some((&first.0, aligned)),
-    );
-    // A misplaced marker can bend a joint as far as a posture does (a pastern moved 8 cm
-    // bends P2 75°); unposed by that bend, the rules misplace its neighbours. Such a pass
-    // fits the markers worse, and is dropped.
+    // Where the first fit's posture is off (a conformation read as a turn), unposing by
+    // it can place the joints worse: a pass that fits the measured markers worse is
+    // dropped, and ends the passes.
     let cost = |m: &Canonical| limbs::marker_cost(m, canonical, aligned, measured);
-    if cost(&again.0) <= cost(&first.0) {
-        again
-    } else {
-        first
+    let mut best = first;
+    let mut was = cost(&best.0);
+    for _ in 0..UNPOSE_PASSES {
+        let standing = unpose::unposed_markers(&best.0, canonical, aligned);
+        let again = shape_and_fit(
+            canonical,
+            canon,
+            &standing,
+            measured,
+            Some((&best.0, aligned)),
+        );
+        let now = cost(&again.0);
+        if now > was {
+            break;
+        }
+        (best, was) = (again, now);
     }
+    best
 }
+
+/// At most this many passes of the component morph on markers unposed by the posture the
+/// pass before found.
+const UNPOSE_PASSES: usize = 3;
 
 /// The hierarchy placed on `shape_from`, the components scaled; then, given `pose`, turned
 /// into that model's posture; then the limbs fitted to the target markers (`shape_from`,
