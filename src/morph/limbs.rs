@@ -284,13 +284,7 @@ pub(crate) fn marker_cost(
     target: &[DVec3],
     measured: &[bool],
 ) -> f64 {
-    let size = model.body_length() / canonical.body_length();
-    let robust = ROBUST
-        * if size.is_finite() && size > 0.0 {
-            size
-        } else {
-            1.0
-        };
+    let robust = robust(model, canonical);
     model
         .markers
         .iter()
@@ -299,6 +293,17 @@ pub(crate) fn marker_cost(
         .filter(|(_, m)| **m)
         .map(|((k, t), _)| huber(k.position.distance(*t), robust))
         .sum()
+}
+
+/// [`ROBUST`] scaled with the animal: `model`'s body length over `canonical`'s.
+fn robust(model: &Canonical, canonical: &Canonical) -> f64 {
+    let size = model.body_length() / canonical.body_length();
+    ROBUST
+        * if size.is_finite() && size > 0.0 {
+            size
+        } else {
+            1.0
+        }
 }
 
 /// Huber's cost of a residual `x`: `x²` up to `robust`, linear beyond.
@@ -318,12 +323,12 @@ fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     // Huber's cost: a marker's residual counts in full up to `robust`, beyond it linearly.
     let cost = |r: &[f64]| {
         let (m, prior) = r.split_at(markers);
-        let huber: f64 = m
+        let fit: f64 = m
             .chunks(3)
             .map(distance)
             .map(|x| huber(x, limb.robust))
             .sum();
-        huber + prior.iter().map(|x| x * x).sum::<f64>()
+        fit + prior.iter().map(|x| x * x).sum::<f64>()
     };
     let mut r = residuals(model, limb, &theta, &mut world);
     let mut c = cost(&r);
@@ -448,7 +453,6 @@ fn limb_problem(
         .map(|(k, p)| k.prior(*p))
         .collect();
     let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
-    let size = model.body_length() / canonical.body_length();
     let limb = Limb {
         segments,
         markers,
@@ -456,12 +460,7 @@ fn limb_problem(
         kinds,
         prior,
         parent,
-        robust: ROBUST
-            * if size.is_finite() && size > 0.0 {
-                size
-            } else {
-                1.0
-            },
+        robust: robust(model, canonical),
     };
     Some((limb, theta))
 }

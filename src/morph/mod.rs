@@ -222,6 +222,7 @@ fn place_once(
     measured: &[bool],
 ) -> (Canonical, f64, Vec<AppliedScale>) {
     let first = shape_and_fit(canonical, canon, aligned, measured, None);
+    // Nothing measured (a tape sheet): the limbs are not fitted, so no posture was found.
     if !measured.iter().any(|&m| m) || !unpose::is_posed(&first.0, canonical) {
         return first;
     }

@@ -35,9 +35,19 @@ fn rot(a: &DAffine3) -> DQuat {
     DQuat::from_mat3(&a.matrix3).normalize()
 }
 
+/// Whether `a` and `b` have the same segments (names and parents, in order), so their
+/// joints can be matched by index.
+fn same_skeleton(a: &Canonical, b: &Canonical) -> bool {
+    a.segments.len() == b.segments.len()
+        && a.segments
+            .iter()
+            .zip(&b.segments)
+            .all(|(x, y)| x.name == y.name && x.parent == y.parent)
+}
+
 /// The world frames of `m`'s segments, parents first, with the root at `root` and each
 /// other segment turned on its parent by `turn(index)`, at `m`'s joint offsets.
-pub fn chained(m: &Canonical, root: DAffine3, turn: impl Fn(usize) -> DQuat) -> Vec<DAffine3> {
+fn chained(m: &Canonical, root: DAffine3, turn: impl Fn(usize) -> DQuat) -> Vec<DAffine3> {
     let mut world: Vec<DAffine3> = Vec::with_capacity(m.segments.len());
     for (i, s) in m.segments.iter().enumerate() {
         let w = match s.parent {
@@ -59,14 +69,10 @@ pub fn chained(m: &Canonical, root: DAffine3, turn: impl Fn(usize) -> DQuat) -> 
 /// at the canonical's angle, the root and the trunk's turns as `posed` has them; joint
 /// offsets are `posed`'s. `None` when the two models' segments differ.
 pub fn standing_frames(posed: &Canonical, canonical: &Canonical) -> Option<Vec<DAffine3>> {
-    let (s, c) = (&posed.segments, &canonical.segments);
-    if s.len() != c.len()
-        || s.iter()
-            .zip(c)
-            .any(|(a, b)| a.name != b.name || a.parent != b.parent)
-    {
+    if !same_skeleton(posed, canonical) {
         return None;
     }
+    let (s, c) = (&posed.segments, &canonical.segments);
     let root = s.first()?.world_from_segment;
     Some(chained(posed, root, |i| {
         if is_conformation(&s[i].name) {
@@ -107,15 +113,12 @@ pub fn unposed_markers(posed: &Canonical, canonical: &Canonical, target: &[DVec3
 /// segments differ.
 pub fn posed_like(shaped: &Canonical, posed: &Canonical) -> Canonical {
     let mut out = shaped.clone();
-    if shaped.segments.len() != posed.segments.len() {
-        return out;
-    }
     let (s, p) = (&shaped.segments, &posed.segments);
-    let Some(first) = s.first() else {
+    let Some(first) = s.first().filter(|_| same_skeleton(shaped, posed)) else {
         return out;
     };
     let world = chained(shaped, first.world_from_segment, |i| {
-        if is_conformation(&s[i].name) || s[i].name != p[i].name {
+        if is_conformation(&s[i].name) {
             rot(&s[i].parent_from_segment)
         } else {
             rot(&p[i].parent_from_segment)
