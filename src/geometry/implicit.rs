@@ -263,10 +263,18 @@ impl SkinField {
         // smoothly and the surface has no step where the nearest group changes.
         let mut near: [(f64, f64); 48] = [(0.0, 0.0); 48];
         let mut count = 0;
+        // A block lists more groups than this only where the body is small against the
+        // block (a 1:9 scale model): the nearest groups are kept, since a farther one's
+        // weight in the smooth minimum is all but nil; dropping the newest instead cut
+        // a block-shaped hole into a scale model's barrel.
         let mut push = |d: f64, k: f64| {
             if count < near.len() {
                 near[count] = (d, k);
                 count += 1;
+            } else if let Some(far) = near.iter_mut().max_by(|a, b| a.0.total_cmp(&b.0))
+                && d < far.0
+            {
+                *far = (d, k);
             }
         };
         let mut group = u32::MAX;
@@ -507,6 +515,30 @@ mod tests {
         assert!((t.distance(DVec3::new(0.0, 0.3, 0.5)) - 0.2).abs() < 1e-9);
         assert!((t.distance(DVec3::new(0.0, 0.0, 1.5)) - 0.5).abs() < 1e-9);
         assert!(t.distance(DVec3::new(0.0, 0.0, 0.5)) < 0.0);
+    }
+
+    #[test]
+    fn a_block_crowded_with_components_keeps_every_one_near() {
+        // 64 small blobs, each its own component, in one 5 cm block, as a scale model's
+        // ribs and muscles are: the centre of every one is inside the skin.
+        let centre = |i: usize| {
+            let (x, y, z) = (i % 4, (i / 4) % 4, i / 16);
+            DVec3::new(x as f64, y as f64, z as f64) * 0.01 + DVec3::splat(0.005)
+        };
+        let prims: Vec<Primitive> = (0..64)
+            .map(|i| Primitive::Ellipsoid {
+                center: centre(i) + DVec3::Y,
+                axes: DMat3::IDENTITY,
+                radii: DVec3::splat(0.002),
+            })
+            .collect();
+        let groups = (0..prims.len() as u32).collect();
+        let blends = vec![0.0005; prims.len()];
+        let field = SkinField::new(prims, groups, blends, 0.0);
+        for i in 0..64 {
+            let f = field.eval(centre(i) + DVec3::Y);
+            assert!(f < 0.0, "blob {i}'s centre is outside the skin: {f}");
+        }
     }
 
     #[test]
