@@ -2,17 +2,7 @@
 //! checked against the model, and the errors a user meets (bad format, missing model).
 
 use crate::util::*;
-use canter::model::Canonical;
 use std::collections::HashSet;
-use std::sync::OnceLock;
-
-fn canonical() -> &'static Canonical {
-    static C: OnceLock<Canonical> = OnceLock::new();
-    C.get_or_init(|| {
-        let bytes = std::fs::read(root().join("canonical/horse.glb")).expect("artifact");
-        canter::glb::read(&bytes).expect("load")
-    })
-}
 
 /// Runs `canter export canonical/horse.glb --format FORMAT --out DIR/FILE` and returns the
 /// file's bytes and the printed line.

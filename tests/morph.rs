@@ -8,8 +8,7 @@ use canter::synth::{Preset, SynthOptions, synth};
 use glam::DVec3;
 
 fn canonical() -> Canonical {
-    let bytes = std::fs::read(root().join("canonical/horse.glb")).expect("artifact");
-    canter::glb::read(&bytes).expect("load")
+    crate::util::canonical().clone()
 }
 
 /// R.m.s. joint-centre error of `got` against `truth` (after the best rigid fit, since the

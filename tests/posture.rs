@@ -1,26 +1,11 @@
 //! Horses that do not stand like the canonical (§7): synthetic targets in a posture, their
 //! skin built anew from their posed components, morphed from their markers.
 
-use crate::util::{canter, root, stderr, stdout, tempdir};
-use canter::model::Canonical;
-use canter::morph::skin::{SkinOptions, SkinRbf};
+use crate::util::{canonical, canter, rbf, root, stderr, stdout, tempdir};
 use canter::report::MorphRun;
 use canter::synth::posture::Posture;
 use canter::synth::{Preset, SkinSource, Synth, SynthOptions, synth_posed};
 use glam::DVec3;
-use std::sync::OnceLock;
-
-fn canonical() -> &'static Canonical {
-    static C: OnceLock<Canonical> = OnceLock::new();
-    C.get_or_init(|| {
-        canter::glb::read(&std::fs::read(root().join("canonical/horse.glb")).unwrap()).unwrap()
-    })
-}
-
-fn rbf() -> &'static SkinRbf {
-    static R: OnceLock<SkinRbf> = OnceLock::new();
-    R.get_or_init(|| SkinRbf::new(canonical(), SkinOptions::paper(canonical())).unwrap())
-}
 
 /// A riding horse (`seed`, 1 mm noise) in the named `posture`, its skin built on a grid
 /// `coarse` times the spec's.

@@ -9,20 +9,6 @@ use canter::morph::{self, ComponentMorph};
 use canter::report::{self, Flagging, MarkerFit};
 use canter::synth::{Preset, Rng, SynthOptions, synth};
 use glam::DVec3;
-use std::sync::OnceLock;
-
-fn canonical() -> &'static Canonical {
-    static C: OnceLock<Canonical> = OnceLock::new();
-    C.get_or_init(|| {
-        let bytes = std::fs::read(root().join("canonical/horse.glb")).expect("artifact");
-        canter::glb::read(&bytes).expect("load")
-    })
-}
-
-fn rbf() -> &'static SkinRbf {
-    static R: OnceLock<SkinRbf> = OnceLock::new();
-    R.get_or_init(|| SkinRbf::new(canonical(), SkinOptions::paper(canonical())).expect("rbf"))
-}
 
 fn target(preset: Preset, seed: u64) -> canter::synth::Synth {
     synth(

@@ -60,3 +60,19 @@ pub fn copy_spec(dir: &Path) -> PathBuf {
     }
     to
 }
+
+/// The committed canonical model, read once for the whole test binary.
+pub fn canonical() -> &'static canter::model::Canonical {
+    static C: std::sync::OnceLock<canter::model::Canonical> = std::sync::OnceLock::new();
+    C.get_or_init(|| {
+        let bytes = std::fs::read(root().join("canonical/horse.glb")).expect("artifact");
+        canter::glb::read(&bytes).expect("load")
+    })
+}
+
+/// The canonical's skin interpolants with the paper's options, factorised once.
+pub fn rbf() -> &'static canter::morph::skin::SkinRbf {
+    use canter::morph::skin::{SkinOptions, SkinRbf};
+    static R: std::sync::OnceLock<SkinRbf> = std::sync::OnceLock::new();
+    R.get_or_init(|| SkinRbf::new(canonical(), SkinOptions::paper(canonical())).expect("rbf"))
+}
