@@ -51,6 +51,33 @@ fn skin(c: &mut Criterion) {
             rbf.mend(&mut p)
         })
     });
+    // A tape morph fitted to its sheet (the draft's 30 measurements, and the bundled pony
+    // sheet's 9), its skin interpolated and mended; then the whole library morph with the
+    // leave-one-out report.
+    let draft_tape = canter::measure::tape(&s.truth);
+    let pony = canter::input::load_tape(
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/protocols/examples/pony-tape.csv"
+        )
+        .as_ref(),
+    )
+    .expect("pony sheet");
+    let pony: Vec<Option<f64>> = pony.iter().map(|(_, v)| v).collect();
+    for (name, sheet) in [("draft_30", &draft_tape), ("pony_9", &pony)] {
+        g.bench_function(format!("sheet_fit_{name}"), |b| {
+            b.iter(|| {
+                let mut fit =
+                    canter::morph::sheet_fit::fit_sheet(&canonical, &rbf, sheet).expect("fit");
+                canter::morph::mend_skin(&rbf, &mut fit.morph);
+                fit
+            })
+        });
+        let input = report::Input::Tape(sheet.clone());
+        g.bench_function(format!("tape_morph_with_report_{name}"), |b| {
+            b.iter(|| report::morph_input(&canonical, &rbf, &input, name, 0.0).expect("morph"))
+        });
+    }
     g.bench_function("full_morph_walk_frame", |b| {
         b.iter(|| {
             let mut m = canter::morph::from_markers(&canonical, &pts).expect("morph");

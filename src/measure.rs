@@ -19,17 +19,30 @@ pub fn linear(model: &Canonical) -> Vec<Option<f64>> {
     measure(model, false)
 }
 
+/// The heights, lengths and widths of [`tape`] between landmarks at `position` (by marker
+/// id; world frame, ground at y = 0), `None` for girths: what a marker set alone measures.
+pub fn linear_at(position: &dyn Fn(&str) -> Option<DVec3>) -> Vec<Option<f64>> {
+    measure_at(position, &|_| None)
+}
+
 fn measure(model: &Canonical, girths: bool) -> Vec<Option<f64>> {
     let pos = |id: &str| model.marker(id).map(|m| m.position);
+    measure_at(&pos, &|id| if girths { girth(model, id) } else { None })
+}
+
+fn measure_at(
+    position: &dyn Fn(&str) -> Option<DVec3>,
+    girth: &dyn Fn(&str) -> Option<f64>,
+) -> Vec<Option<f64>> {
     protocol::tape()
         .iter()
         .map(|t| {
-            let l: Vec<DVec3> = t.landmarks.iter().filter_map(|id| pos(id)).collect();
+            let l: Vec<DVec3> = t.landmarks.iter().filter_map(|id| position(id)).collect();
             match (t.kind.as_str(), l.as_slice()) {
                 ("height", [a]) => Some(a.y),
                 ("height", [a, b]) => Some(a.y - b.y),
                 ("length" | "width", [a, b]) => Some(a.distance(*b)),
-                ("girth", _) if girths => girth(model, &t.id),
+                ("girth", _) => girth(&t.id),
                 _ => None,
             }
         })
@@ -41,6 +54,14 @@ pub fn girth(model: &Canonical, id: &str) -> Option<f64> {
     if model.skin.mesh.triangles.is_empty() {
         return None;
     }
+    let (point, normal, radius) = girth_station(model, id)?;
+    section_perimeter(model, point, normal, radius)
+}
+
+/// Where girth `id` is taken on `model`: a point of the section's plane, its normal, and
+/// how far from the point the section may reach. `None` for an id that is not a girth or
+/// a model without its landmarks.
+pub fn girth_station(model: &Canonical, id: &str) -> Option<(DVec3, DVec3, f64)> {
     let pos = |id: &str| model.marker(id).map(|m| m.position);
     let size = model.withers_height().abs().max(0.05);
     let (point, normal, radius) = match id {
@@ -63,7 +84,7 @@ pub fn girth(model: &Canonical, id: &str) -> Option<f64> {
         }
         _ => return None,
     };
-    section_perimeter(model, point, normal, radius)
+    Some((point, normal, radius))
 }
 
 /// Perimeter of the convex hull of the skin's section by the plane through `point` with

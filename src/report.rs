@@ -57,6 +57,10 @@ pub struct MeasurementFit {
     pub flagged: bool,
     /// Why it is flagged.
     pub reason: Option<String>,
+    /// The parameters of the morph it moved to be met on the skin
+    /// ([`crate::morph::sheet_fit`]), each with its factor.
+    #[serde(default)]
+    pub moved: Vec<crate::morph::sheet_fit::MovedParameter>,
 }
 
 /// When a leave-one-out residual stands out.
@@ -348,6 +352,7 @@ pub fn measurements(
             predicted_m: predicted.get(k).copied().flatten(),
             flagged: false,
             reason: None,
+            moved: Vec::new(),
         });
     }
     let off = |r: &MeasurementFit| r.predicted_m.map(|p| 100.0 * (r.entered_m - p).abs() / p);
@@ -457,6 +462,9 @@ fn tape_leave_out(
             *x = None;
         }
     }
+    // A girth is taken on the skin, interpolated where the girths are taken.
+    let girths: Vec<bool> = (0..entered.len()).map(|k| which.contains(&k)).collect();
+    let stations = morph::sheet_fit::Stations::new(canonical, &girths);
     (0..entered.len())
         .into_par_iter()
         .map(|k| {
@@ -468,8 +476,12 @@ fn tape_leave_out(
             t[k] = None;
             let mut mk = morph::from_tape(canonical, &t).ok()?;
             if info.get(k).is_some_and(|i| i.kind == "girth") {
-                morph::morph_skin(rbf, &mut mk).ok()?;
-                crate::measure::girth(&mk.model, &info[k].id)
+                stations
+                    .measure(rbf, &mut mk)
+                    .ok()?
+                    .get(k)
+                    .copied()
+                    .flatten()
             } else {
                 crate::measure::linear(&mk.model).get(k).copied().flatten()
             }
@@ -532,7 +544,8 @@ mod tests {
 /// Stage timings of a morph, milliseconds.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Timings {
-    /// The component morph (§3).
+    /// The component morph (§3); for a tape sheet, every step of its fit
+    /// ([`crate::morph::sheet_fit`]), skin interpolations included.
     pub components: f64,
     /// The skin morph (§4): zone systems factorised, solved and evaluated.
     pub skin: f64,
@@ -631,6 +644,10 @@ pub struct MorphReport {
     /// Whether the morphed skin is whole: torn edges and new folds against the canonical's.
     #[serde(default)]
     pub skin_quality: crate::morph::skin_quality::SkinQuality,
+    /// For tape input: how many morphs the fit to the sheet ran
+    /// ([`crate::morph::sheet_fit`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sheet_fit_steps: Option<usize>,
 }
 
 impl MorphReport {
@@ -676,15 +693,33 @@ impl MorphReport {
             "{} ({}): body length {:.3} m, scale {:.3}",
             self.source, self.input, self.body_length_m, self.scale
         );
-        let _ = writeln!(
-            s,
-            "marker r.m.s. {:.1} mm ({:.2} % of body length), max {:.1} mm; {} flagged, {} estimated",
-            self.rms_marker_error_m * 1e3,
-            self.rms_marker_error_pct,
-            self.max_marker_error_m * 1e3,
-            self.flagged.len(),
-            self.estimated.len()
-        );
+        match self.sheet_fit_steps {
+            // Every marker of a tape morph is estimated: what counts is the sheet.
+            Some(steps) => {
+                let worst = self
+                    .measurements
+                    .iter()
+                    .filter_map(|r| r.difference_pct)
+                    .fold(0.0f64, |w, d| w.max(d.abs()));
+                let _ = writeln!(
+                    s,
+                    "fitted to the sheet in {steps} morphs: {} measurements taken again on the skin, the furthest {worst:.2} % from its entry; {} flagged",
+                    self.measurements.len(),
+                    self.flagged.len()
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "marker r.m.s. {:.1} mm ({:.2} % of body length), max {:.1} mm; {} flagged, {} estimated",
+                    self.rms_marker_error_m * 1e3,
+                    self.rms_marker_error_pct,
+                    self.max_marker_error_m * 1e3,
+                    self.flagged.len(),
+                    self.estimated.len()
+                );
+            }
+        }
         let _ = writeln!(
             s,
             "skin: {} kernel, s = {:.3} m, {}, markers {}in the feature set",
@@ -816,13 +851,19 @@ impl MorphReport {
             rows.sort_by_key(|r| std::cmp::Reverse(r.flagged));
             let _ = writeln!(
                 s,
-                "\n  {:28} {:>9} {:>9} {:>7} {:>10}  note",
-                "measurement", "entered", "model", "diff %", "others cm"
+                "\n  {:28} {:>9} {:>9} {:>7} {:>10}  {:34} note",
+                "measurement", "entered", "model", "diff %", "others cm", "fit moved"
             );
             for r in rows {
+                let moved: Vec<String> = r
+                    .moved
+                    .iter()
+                    .filter(|p| (p.factor - 1.0).abs() >= 5e-4)
+                    .map(|p| format!("{} x{:.3}", p.parameter, p.factor))
+                    .collect();
                 let _ = writeln!(
                     s,
-                    "{} {:28} {:>9.1} {:>9} {:>7} {:>10}  {}",
+                    "{} {:28} {:>9.1} {:>9} {:>7} {:>10}  {:34} {}",
                     if r.flagged { "!" } else { " " },
                     r.id,
                     cm(r.entered_m),
@@ -835,6 +876,11 @@ impl MorphReport {
                     r.predicted_m
                         .map(|v| format!("{:.1}", cm(v)))
                         .unwrap_or_else(|| "-".into()),
+                    if moved.is_empty() {
+                        "-".to_string()
+                    } else {
+                        moved.join(", ")
+                    },
                     r.reason.as_deref().unwrap_or("")
                 );
             }
@@ -874,23 +920,36 @@ pub fn morph_input(
     let flagging = Flagging::default();
     let mut timings = Timings::default();
     let t = std::time::Instant::now();
+    let mut steps = None;
     let (mut m, input, tape) = match input {
         Input::Markers(pts) => (morph::from_markers(canonical, pts)?, "markers", None),
-        Input::Tape(values) => (morph::from_tape(canonical, values)?, "tape", Some(values)),
+        Input::Tape(values) => {
+            let fit = morph::sheet_fit::fit_sheet(canonical, rbf, values)?;
+            steps = Some(fit.steps);
+            (fit.morph, "tape", Some((values, fit.moved)))
+        }
     };
     timings.components = ms(t);
     let t = std::time::Instant::now();
-    let mended = morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
+    let mended = match tape {
+        None => morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?,
+        // The fit's last step interpolated the skin already.
+        Some(_) => morph::mend_skin(rbf, &mut m),
+    };
     timings.skin = skin_setup_ms + ms(t);
     let t = std::time::Instant::now();
     let (markers, measurements) = match &tape {
         None => (marker_fits(canonical, rbf, &m, flagging), Vec::new()),
-        Some(values) => {
+        Some((values, moved)) => {
             let remeasured = crate::measure::tape(&m.model);
-            (
-                markers(&m, &[]),
-                tape_fits(canonical, rbf, values, &remeasured, flagging),
-            )
+            let mut rows = tape_fits(canonical, rbf, values, &remeasured, flagging);
+            let info = crate::protocol::tape();
+            for r in &mut rows {
+                if let Some(k) = info.iter().position(|t| t.id == r.id) {
+                    r.moved = moved.get(k).cloned().unwrap_or_default();
+                }
+            }
+            (markers(&m, &[]), rows)
         }
     };
     timings.report = ms(t);
@@ -918,6 +977,7 @@ pub fn morph_input(
         truth: None,
         posture: posture_of(&m, canonical),
         skin_quality: mended.quality,
+        sheet_fit_steps: steps,
     };
     report.summarise();
     Ok(MorphRun { morph: m, report })

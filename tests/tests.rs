@@ -15,3 +15,4 @@ mod input;
 mod morph;
 mod posture;
 mod skin;
+mod tape;

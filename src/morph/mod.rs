@@ -12,6 +12,7 @@ pub mod components;
 pub mod hierarchy;
 pub mod limbs;
 pub mod rest;
+pub mod sheet_fit;
 pub mod skin;
 pub mod skin_quality;
 pub mod skin_relax;
@@ -121,7 +122,7 @@ pub fn from_markers(
     let world = align::world_frame(&canon, &e.markers).ok_or(MorphError::Degenerate)?;
     let aligned: Vec<DVec3> = e.markers.iter().map(|p| world.apply(*p)).collect();
     let measured: Vec<bool> = target.iter().map(Option::is_some).collect();
-    let mut m = place_components(canonical, &canon, aligned, &measured, &e.rough)?;
+    let mut m = place_components(canonical, &canon, aligned, &measured, &e.rough, &[])?;
     m.world_from_input = world;
     m.estimated = e.estimated;
     Ok(m)
@@ -140,7 +141,7 @@ pub fn from_aligned(
     }
     let e = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
     let measured: Vec<bool> = target.iter().map(Option::is_some).collect();
-    let mut m = place_components(canonical, &canon, e.markers, &measured, &e.rough)?;
+    let mut m = place_components(canonical, &canon, e.markers, &measured, &e.rough, &[])?;
     m.estimated = e.estimated;
     Ok(m)
 }
@@ -152,16 +153,43 @@ pub fn morph_skin(
     rbf: &skin::SkinRbf,
     m: &mut ComponentMorph,
 ) -> Result<skin_relax::Mended, skin::SkinError> {
-    let targets = skin::Targets::of(&m.model, &m.markers);
-    let mut positions = rbf.morph(&targets)?;
+    let mut positions = rbf.morph(&skin::Targets::of(&m.model, &m.markers))?;
     let mended = rbf.mend(&mut positions);
+    put_skin(rbf, m, positions);
+    Ok(mended)
+}
+
+/// [`morph_skin`] without the mend: the interpolated skin as it is, for the sheet fit's
+/// steps ([`sheet_fit`]), which re-measure it and morph again.
+pub fn interpolate_skin(
+    rbf: &skin::SkinRbf,
+    m: &mut ComponentMorph,
+) -> Result<(), skin::SkinError> {
+    let positions = rbf.morph(&skin::Targets::of(&m.model, &m.markers))?;
+    put_skin(rbf, m, positions);
+    Ok(())
+}
+
+/// The mend of [`morph_skin`] on the skin `m` already has ([`interpolate_skin`]).
+pub fn mend_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph) -> skin_relax::Mended {
+    if m.model.skin.mesh.positions.len() != rbf.canonical_skin().mesh.positions.len() {
+        return skin_relax::Mended::default();
+    }
+    let mut positions = std::mem::take(&mut m.model.skin.mesh.positions);
+    let mended = rbf.mend(&mut positions);
+    put_skin(rbf, m, positions);
+    mended
+}
+
+/// Gives `m` the skin at `positions` (the canonical's vertex order) and its marker
+/// vertices their places on it.
+fn put_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph, positions: Vec<DVec3>) {
     for k in &mut m.model.markers {
         if let Some(p) = positions.get(k.vertex as usize) {
             k.position = *p;
         }
     }
     m.model.skin = skin::skin_mesh(rbf.canonical_skin(), positions);
-    Ok(mended)
 }
 
 /// At most this many more passes of the component morph place the rough estimates.
@@ -175,15 +203,17 @@ const SETTLED: f64 = 0.003;
 /// are then turned to fit the `measured` markers ([`limbs::fit_limbs`]). The `rough`
 /// estimates know nothing of the posture, while the components posed from the measured
 /// markers do: they are placed where those components carry them, and the morph runs
-/// again, until they settle ([`SETTLED`], at most [`ROUGH_PASSES`] more passes).
+/// again, until they settle ([`SETTLED`], at most [`ROUGH_PASSES`] more passes). The
+/// conformational scales measured on the markers are multiplied by `factors`.
 fn place_components(
     canonical: &Canonical,
     canon: &[DVec3],
     mut aligned: Vec<DVec3>,
     measured: &[bool],
     rough: &[usize],
+    factors: &[RuleFactor],
 ) -> Result<ComponentMorph, MorphError> {
-    let mut placed = place_once(canonical, canon, &aligned, measured);
+    let mut placed = place_once(canonical, canon, &aligned, measured, factors);
     let passes = if rough.is_empty() { 0 } else { ROUGH_PASSES };
     for _ in 0..passes {
         // The placed model's markers ride on its posed components already.
@@ -194,7 +224,7 @@ fn place_components(
                 *p = k.position;
             }
         }
-        placed = place_once(canonical, canon, &aligned, measured);
+        placed = place_once(canonical, canon, &aligned, measured, factors);
         if moved < SETTLED * placed.1 {
             break;
         }
@@ -220,8 +250,9 @@ fn place_once(
     canon: &[DVec3],
     aligned: &[DVec3],
     measured: &[bool],
+    factors: &[RuleFactor],
 ) -> (Canonical, f64, Vec<AppliedScale>) {
-    let first = shape_and_fit(canonical, canon, aligned, measured, None);
+    let first = shape_and_fit(canonical, canon, aligned, measured, None, factors);
     // Nothing measured (a tape sheet): the limbs are not fitted, so no posture was found.
     if !measured.iter().any(|&m| m) || !unpose::is_posed(&first.0, canonical) {
         return first;
@@ -240,6 +271,7 @@ fn place_once(
             &standing,
             measured,
             Some((&best.0, aligned)),
+            factors,
         );
         let now = cost(&again.0);
         if now > was {
@@ -256,22 +288,30 @@ const UNPOSE_PASSES: usize = 3;
 
 /// The hierarchy placed on `shape_from`, the components scaled; then, given `pose`, turned
 /// into that model's posture; then the limbs fitted to the target markers (`shape_from`,
-/// or `pose`'s markers where given).
+/// or `pose`'s markers where given). Each rule named in `factors` scales by that much more
+/// than its markers say.
 fn shape_and_fit(
     canonical: &Canonical,
     canon: &[DVec3],
     shape_from: &[DVec3],
     measured: &[bool],
     pose: Option<(&Canonical, &[DVec3])>,
+    factors: &[RuleFactor],
 ) -> (Canonical, f64, Vec<AppliedScale>) {
     let placement = hierarchy::place(canonical, canon, shape_from);
     let dist = |pair: &[String; 2], pts: &[DVec3]| {
         let (a, b) = (align::index(&pair[0])?, align::index(&pair[1])?);
         Some(pts[a].distance(pts[b]))
     };
-    let scales = components::rule_scales(canonical, placement.overall, &|pair| {
+    let mut scales = components::rule_scales(canonical, placement.overall, &|pair| {
         Some((dist(pair, shape_from)?, dist(pair, canon)?))
     });
+    for f in factors {
+        for s in scales.iter_mut().filter(|s| s.name == f.rule) {
+            s.ratio *= f.factor;
+            s.net *= f.factor;
+        }
+    }
     let mut model = components::morphed_model(canonical, &placement, &scales);
     let target = match pose {
         Some((posed, target)) => {
@@ -291,6 +331,25 @@ pub fn from_tape(
     canonical: &Canonical,
     measurements: &[Option<f64>],
 ) -> Result<ComponentMorph, MorphError> {
+    from_tape_scaled(canonical, measurements, &[])
+}
+
+/// A conformational scale rule (morph.toml) taken `factor` times what its markers measure:
+/// how the sheet fit ([`sheet_fit`]) meets a girth that no marker distance sets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RuleFactor {
+    /// The rule's name (morph.toml `[[scale]] name`).
+    pub rule: String,
+    /// The factor on its measured ratio.
+    pub factor: f64,
+}
+
+/// [`from_tape`] with the conformational scales of `factors` multiplied in.
+pub fn from_tape_scaled(
+    canonical: &Canonical,
+    measurements: &[Option<f64>],
+    factors: &[RuleFactor],
+) -> Result<ComponentMorph, MorphError> {
     let markers = tape::estimate_markers(canonical, measurements).ok_or_else(|| {
         MorphError::TooFewMeasurements {
             missing: vec!["withers_height (or croup_height, or body_length)".to_string()],
@@ -299,7 +358,7 @@ pub fn from_tape(
     // The estimated markers are already in the world frame (heights are heights above the
     // ground): no alignment, which would move them by the hooves' fit.
     let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
-    let mut m = place_components(canonical, &canon, markers, &[], &[])?;
+    let mut m = place_components(canonical, &canon, markers, &[], &[], factors)?;
     m.estimated = crate::protocol::markers()
         .iter()
         .map(|k| k.id.clone())

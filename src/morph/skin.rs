@@ -393,10 +393,7 @@ impl SkinRbf {
     /// cost; in double precision otherwise (the multiquadric).
     pub fn morph(&self, t: &Targets) -> Result<Vec<DVec3>, SkinError> {
         self.check(t)?;
-        let precision = |rbf: &crate::rbf::Rbf| match rbf.single_precision_error() {
-            Some(e) if e <= SINGLE_TOLERANCE * self.extent => Precision::Single,
-            _ => Precision::Double,
-        };
+        let precision = |rbf: &crate::rbf::Rbf| self.precision(rbf);
         let mut out = self.rest.clone();
         let parts: Vec<(usize, Vec<DVec3>)> = self
             .zones
@@ -414,6 +411,47 @@ impl SkinRbf {
             }
         }
         Ok(out)
+    }
+
+    /// [`SkinRbf::morph`] at the vertices `keep` marks only (the others stay at rest): what
+    /// a measurement of a few places needs, at the cost of the zone solves alone.
+    pub fn morph_only(&self, t: &Targets, keep: &[bool]) -> Result<Vec<DVec3>, SkinError> {
+        self.check(t)?;
+        let mut out = self.rest.clone();
+        let parts: Vec<(Vec<u32>, Vec<f64>, Vec<DVec3>)> = self
+            .zones
+            .par_iter()
+            .map(|z| {
+                let (vertices, shares): (Vec<u32>, Vec<f64>) = z
+                    .vertices
+                    .iter()
+                    .zip(&z.shares)
+                    .filter(|(v, _)| keep.get(**v as usize).copied().unwrap_or(false))
+                    .map(|(v, w)| (*v, *w))
+                    .unzip();
+                if vertices.is_empty() {
+                    return Ok((vertices, shares, Vec::new()));
+                }
+                let rbf = self.solve(z, t)?;
+                let pts: Vec<DVec3> = vertices.iter().map(|&v| self.rest[v as usize]).collect();
+                let d = rbf.evaluate_with(&pts, self.precision(&rbf));
+                Ok((vertices, shares, d))
+            })
+            .collect::<Result<_, SkinError>>()?;
+        for (vertices, shares, d) in parts {
+            for ((&v, w), d) in vertices.iter().zip(&shares).zip(d) {
+                out[v as usize] += d * *w;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Single precision where its error bound keeps within [`SINGLE_TOLERANCE`].
+    fn precision(&self, rbf: &crate::rbf::Rbf) -> Precision {
+        match rbf.single_precision_error() {
+            Some(e) if e <= SINGLE_TOLERANCE * self.extent => Precision::Single,
+            _ => Precision::Double,
+        }
     }
 
     /// Where marker vertex `i` goes (its zones' interpolants at that one vertex).

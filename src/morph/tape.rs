@@ -119,8 +119,14 @@ pub fn estimate_markers(canonical: &Canonical, tape: &Tape) -> Option<Vec<DVec3>
         let d = poll - w;
         let shift = d.normalize_or_zero() * (nl - d.length());
         for (i, p) in m.iter_mut().enumerate() {
-            if crate::protocol::on_head(&ids[i].id) || ids[i].id == "poll" {
+            let id = ids[i].id.as_str();
+            if crate::protocol::on_head(id) || id == "poll" {
                 *p += shift;
+            } else if ["atlas_wing", "c3", "c6"].iter().any(|n| id.ends_with(n)) {
+                // The neck between lengthens with it, each vertebra's markers by their
+                // share of the way from the withers, so the neck does not bend.
+                let t = ((*p - w).dot(d) / d.length_squared().max(1e-12)).clamp(0.0, 1.0);
+                *p += shift * t;
             }
         }
     }

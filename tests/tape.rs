@@ -1,0 +1,141 @@
+//! Tape sheets: the final skin measures what was entered (the sheet fit), on the bundled
+//! pony sheet and on synthetic sheets of proportions off the presets, whose truth is the
+//! canonical warped (not morphed) and measured as a person measures.
+
+use crate::util::{canonical, rbf, root};
+use canter::report::{Input, MorphReport};
+use canter::synth::{Preset, SynthOptions, synth};
+
+fn morph(values: Vec<Option<f64>>) -> MorphReport {
+    canter::report::morph_input(canonical(), rbf(), &Input::Tape(values), "sheet", 0.0)
+        .expect("tape morph")
+        .report
+}
+
+fn is_girth(id: &str) -> bool {
+    canter::protocol::tape()
+        .iter()
+        .any(|t| t.id == id && t.kind == "girth")
+}
+
+/// Every entered measurement re-measured on the final skin: linear ones within `linear`
+/// percent, girths within `girth`.
+fn assert_met(r: &MorphReport, linear: f64, girth: f64, what: &str) {
+    for m in &r.measurements {
+        let d = m.difference_pct.expect("re-measured");
+        let limit = if is_girth(&m.id) { girth } else { linear };
+        assert!(
+            d.abs() <= limit,
+            "{what}: {} entered {:.1} cm, the skin measures {:+.2} %",
+            m.id,
+            m.entered_m * 100.0,
+            d
+        );
+    }
+}
+
+#[test]
+fn the_bundled_pony_sheet_is_met_on_the_skin() {
+    let sheet = canter::input::load_tape(&root().join("protocols/examples/pony-tape.csv"))
+        .expect("pony sheet");
+    let r = morph(sheet.iter().map(|(_, v)| v).collect());
+    assert_eq!(r.measurements.len(), 9);
+    // Before the fit: heart girth -6.9 %, fore cannon circumference -10.6 %, neck +5.6 %.
+    assert_met(&r, 0.5, 0.5, "pony sheet");
+    assert!(r.flagged.is_empty(), "{:?}", r.flagged);
+    let girth = r
+        .measurements
+        .iter()
+        .find(|m| m.id == "heart_girth")
+        .unwrap();
+    assert!(
+        girth
+            .moved
+            .iter()
+            .any(|p| p.parameter == "barrel width" && p.factor > 1.05),
+        "{:?}",
+        girth.moved
+    );
+    assert!(
+        r.sheet_fit_steps
+            .is_some_and(|s| s <= canter::morph::sheet_fit::MAX_STEPS)
+    );
+    assert!(r.text().contains("fit moved"), "{}", r.text());
+}
+
+#[test]
+fn sheets_of_three_nine_and_thirty_measurements_off_the_presets_are_met() {
+    let info = canter::protocol::tape();
+    let nine = [
+        "withers_height",
+        "croup_height",
+        "body_length",
+        "heart_girth",
+        "chest_width",
+        "hip_width",
+        "head_length",
+        "neck_length",
+        "fore_cannon_circumference",
+    ];
+    let s = synth(
+        canonical(),
+        &SynthOptions {
+            preset: Preset::Random,
+            seed: 4,
+            noise: 0.0,
+            scale: 1.0,
+        },
+    );
+    let all = canter::measure::tape(&s.truth);
+    for keep in [&nine[..3], &nine[..], &[][..]] {
+        let sheet: Vec<Option<f64>> = all
+            .iter()
+            .zip(info)
+            .map(|(v, t)| v.filter(|_| keep.is_empty() || keep.contains(&t.id.as_str())))
+            .collect();
+        let n = sheet.iter().flatten().count();
+        let r = morph(sheet);
+        // Thirty measurements over-determine the legs and the trunk (more lengths than
+        // the bones have): within 2 % there, within 0.5 % with fewer.
+        let (linear, girth) = if n == 30 { (2.0, 1.5) } else { (0.5, 0.5) };
+        assert_met(&r, linear, girth, &format!("{n} measurements"));
+        assert!(r.flagged.is_empty(), "{n}: {:?}", r.flagged);
+        if n == 30 {
+            let mut d: Vec<f64> = r
+                .measurements
+                .iter()
+                .filter(|m| !is_girth(&m.id))
+                .filter_map(|m| m.difference_pct.map(f64::abs))
+                .collect();
+            d.sort_by(f64::total_cmp);
+            assert!(d[d.len() / 2] < 0.5, "median {:?}", d);
+            assert!(d.iter().filter(|&&d| d > 1.0).count() <= 2, "{d:?}");
+        }
+    }
+}
+
+#[test]
+fn the_stations_measure_a_girth_as_the_whole_skin_does() {
+    let s = synth(
+        canonical(),
+        &SynthOptions {
+            preset: Preset::Draft,
+            seed: 2,
+            noise: 0.0,
+            scale: 1.0,
+        },
+    );
+    let sheet = canter::measure::tape(&s.truth);
+    let info = canter::protocol::tape();
+    let girths: Vec<bool> = info.iter().map(|t| t.kind == "girth").collect();
+    let stations = canter::morph::sheet_fit::Stations::new(canonical(), &girths);
+    let mut part = canter::morph::from_tape(canonical(), &sheet).unwrap();
+    let mut whole = part.clone();
+    let at_stations = stations.measure(rbf(), &mut part).unwrap();
+    canter::morph::interpolate_skin(rbf(), &mut whole).unwrap();
+    let on_skin = canter::measure::tape(&whole.model);
+    for (k, t) in info.iter().enumerate() {
+        let (a, b) = (at_stations[k].unwrap(), on_skin[k].unwrap());
+        assert!((a - b).abs() <= 1e-6 * b, "{}: {a} vs {b}", t.id);
+    }
+}
