@@ -34,3 +34,4 @@ pub mod scene;
 pub mod spec;
 pub mod synth;
 pub mod tui;
+pub mod weight;

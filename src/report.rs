@@ -648,6 +648,11 @@ pub struct MorphReport {
     /// ([`crate::morph::sheet_fit`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sheet_fit_steps: Option<usize>,
+    /// The horse's weight from the morphed skin's volume and by the girth and length
+    /// formula ([`crate::weight`]); the formula takes the heart girth and body length
+    /// entered on a tape sheet, else as measured on the skin.
+    #[serde(default, rename = "weight_kg", skip_serializing_if = "Option::is_none")]
+    pub weight: Option<crate::weight::WeightEstimate>,
 }
 
 impl MorphReport {
@@ -742,6 +747,19 @@ impl MorphReport {
             "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, rest state {:.1} ms, total {:.0} ms",
             t.components, t.skin, t.report, t.rest, t.total
         );
+        if let Some(w) = &self.weight {
+            let _ = writeln!(
+                s,
+                "weight: {:.0} kg from the skin's volume ({:.3} m³ at {:.0} kg/m³), {:.0} kg by girth² × length / 11880 (girth {:.1} cm, length {:.1} cm); {:+.0} % apart",
+                w.from_volume_kg,
+                w.volume_m3,
+                crate::weight::DENSITY_KG_M3,
+                w.from_formula_kg,
+                w.girth_m * 100.0,
+                w.length_m * 100.0,
+                w.difference_pct
+            );
+        }
         let q = &self.skin_quality;
         let _ = writeln!(
             s,
@@ -978,9 +996,26 @@ pub fn morph_input(
         posture: posture_of(&m, canonical),
         skin_quality: mended.quality,
         sheet_fit_steps: steps,
+        weight: weight_of(&m, tape.as_ref().map(|(v, _)| v.as_slice())),
     };
     report.summarise();
     Ok(MorphRun { morph: m, report })
+}
+
+/// The weight of morph `m` (with its skin), the formula taking the heart girth and body
+/// length of `sheet` where entered.
+fn weight_of(
+    m: &ComponentMorph,
+    sheet: Option<&[Option<f64>]>,
+) -> Option<crate::weight::WeightEstimate> {
+    let entered = |id: &str| {
+        let k = crate::protocol::tape().iter().position(|t| t.id == id)?;
+        sheet?.get(k).copied().flatten()
+    };
+    let girth =
+        entered("heart_girth").or_else(|| crate::measure::girth(&m.model, "heart_girth"))?;
+    let length = entered("body_length").unwrap_or_else(|| m.model.body_length());
+    crate::weight::estimate(&m.model.skin.mesh, girth, length)
 }
 
 /// The joint angles of morph `m`, each marked estimated where none of the markers its

@@ -61,6 +61,13 @@ fn the_bundled_pony_sheet_is_met_on_the_skin() {
             .is_some_and(|s| s <= canter::morph::sheet_fit::MAX_STEPS)
     );
     assert!(r.text().contains("fit moved"), "{}", r.text());
+    // Weight: the formula on the entered girth and length (135² × 110 / 11880), and the
+    // skin's volume, which the fitted girth now sets (the reference pony is about 180 kg,
+    // horse-anatomy.md §2.6).
+    let w = r.weight.as_ref().expect("weight");
+    assert!((w.from_formula_kg - 168.75).abs() < 0.01, "{w:?}");
+    assert!((150.0..210.0).contains(&w.from_volume_kg), "{w:?}");
+    assert!(r.text().contains("weight: "), "{}", r.text());
 }
 
 #[test]
