@@ -1091,6 +1091,10 @@ pub fn parse_measurement(id: &str, text: &str) -> Result<f64, String> {
         .trim()
         .parse()
         .map_err(|_| format!("`{}` is not a number", num.trim()))?;
+    if crate::input::is_hands(unit) {
+        let range = crate::input::TapeSheet::plausible_range(id).unwrap_or((0.0, f64::MAX));
+        return crate::input::hands_within(id, v, range);
+    }
     let unit: crate::input::Unit = unit
         .trim()
         .parse()
@@ -1128,6 +1132,18 @@ mod tests {
         assert!(parse_point("1 2 3 furlong").is_err());
         assert!((parse_measurement("withers_height", "102 cm").unwrap() - 1.02).abs() < 1e-12);
         assert!((parse_measurement("withers_height", "40.5in").unwrap() - 1.0287).abs() < 1e-9);
+        let hh = parse_measurement("withers_height", "14.2 hh").unwrap();
+        assert!((hh - 58.0 * 0.0254).abs() < 1e-12);
+        assert!(
+            parse_measurement("withers_height", "14.4 hh")
+                .unwrap_err()
+                .contains("0 to 3")
+        );
+        assert!(
+            parse_measurement("heart_girth", "14.2 hh")
+                .unwrap_err()
+                .contains("heights")
+        );
         assert!(
             parse_measurement("withers_height", "102")
                 .unwrap_err()

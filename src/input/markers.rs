@@ -103,14 +103,14 @@ impl MarkerSet {
     }
 
     /// The set as a marker sheet in `unit`: the header and one row per protocol marker,
-    /// x, y and z empty for a marker not taken. [`parse_markers`] reads it back (to within
-    /// rounding of the unit conversion, about 1e-16 relative).
+    /// x, y and z empty for a marker not taken; each coordinate the shortest decimal that
+    /// [`parse_markers`] reads back to exactly the same metres.
     pub fn to_csv(&self, unit: Unit) -> String {
         let mut s = String::from("id,x,y,z,unit\n");
         for (id, p) in self.iter() {
             match p {
                 Some(p) => {
-                    let [x, y, z] = p.to_array().map(|c| unit.from_metres(c));
+                    let [x, y, z] = p.to_array().map(|c| unit.format_metres(c));
                     s.push_str(&format!("{id},{x},{y},{z},{unit}\n"));
                 }
                 None => s.push_str(&format!("{id},,,,{unit}\n")),

@@ -12,8 +12,8 @@ mod tape;
 mod units;
 
 pub use markers::{MARKER_REACH_M, MarkerSet, load_markers, parse_markers};
-pub use tape::{PLAUSIBLE_RANGES, PlausibleRange, TapeSheet, load_tape, parse_tape};
-pub use units::{Unit, UnknownUnit};
+pub use tape::{PLAUSIBLE_RANGES, PlausibleRange, TapeSheet, hands_within, load_tape, parse_tape};
+pub use units::{HAND_M, Unit, UnknownUnit, hands_to_metres, is_hands};
 
 use csv::StringRecord;
 use std::path::{Path, PathBuf};
@@ -294,6 +294,15 @@ pub enum InputError {
         /// The expected columns.
         columns: String,
     },
+    /// A height typed in hands that is not one (`14.4 hh`), or hands given for a
+    /// measurement that is not a height.
+    #[error("{at}: {message}")]
+    Hands {
+        /// Where.
+        at: InputLocation,
+        /// What is wrong, and what hands mean.
+        message: String,
+    },
     /// A value outside the range plausible for a horse. Check the unit (the message suggests
     /// one that would fit) and the reading.
     #[error("{at}: {}", range_message(text, *unit, *min, *max, *id))]
@@ -354,6 +363,7 @@ impl InputError {
             | InputError::NotANumber { at, .. }
             | InputError::Incomplete { at }
             | InputError::ExtraField { at, .. }
+            | InputError::Hands { at, .. }
             | InputError::OutOfRange { at, .. } => Some(at),
             InputError::Read { .. }
             | InputError::MissingMarkers { .. }

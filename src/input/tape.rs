@@ -146,7 +146,7 @@ impl TapeSheet {
         let mut s = String::from("id,value,unit\n");
         for (id, v) in self.iter() {
             match v {
-                Some(v) => s.push_str(&format!("{id},{},{unit}\n", unit.from_metres(v))),
+                Some(v) => s.push_str(&format!("{id},{},{unit}\n", unit.format_metres(v))),
                 None => s.push_str(&format!("{id},,{unit}\n")),
             }
         }
@@ -171,7 +171,8 @@ impl TapeSheet {
 /// fields may be quoted; the columns may come in any order; LF or CRLF line ends.
 ///
 /// # Units and frames
-/// Each row names its unit (mm, cm, m, in); the sheet holds metres.
+/// Each row names its unit (mm, cm, m, in; `hh` for a height in hands, `14.2` being 14
+/// hands 2 inches); the sheet holds metres.
 ///
 /// # Errors
 /// The first problem in file order, naming the line, the column and the field: a bad
@@ -192,18 +193,49 @@ impl TapeSheet {
 pub fn parse_tape(text: &str, file: &Path) -> Result<TapeSheet, InputError> {
     let mut sheet = TapeSheet::new();
     read_sheet(text, file, SheetKind::Tape, |row| {
+        let hands = super::is_hands(row.text(2));
         let Some(v) = row.number(1)? else {
-            return row.optional_unit(2);
+            return if hands { Ok(()) } else { row.optional_unit(2) };
         };
-        let unit = row.unit(2)?;
         let range = PLAUSIBLE_RANGES
             .get(row.index)
             .map_or((f64::MIN, f64::MAX), |r| (r.min, r.max));
-        let m = row.metres_within(1, v, unit, range, Some(row.id))?;
+        let m = if hands {
+            hands_within(row.id, v, range).map_err(|message| InputError::Hands {
+                at: row.at(2),
+                message,
+            })?
+        } else {
+            row.metres_within(1, v, row.unit(2)?, range, Some(row.id))?
+        };
         sheet.values.put(row.index, Some(m));
         Ok(())
     })?;
     Ok(sheet)
+}
+
+/// A height of `id` typed as `v` hands, in metres, within `range` metres; else what is
+/// wrong (hands for a measurement that is not a height, a hands value that is not one, or
+/// a height a horse does not have).
+pub fn hands_within(id: &str, v: f64, (min, max): (f64, f64)) -> Result<f64, String> {
+    let is_height = crate::protocol::tape()
+        .iter()
+        .any(|t| t.id == id && t.kind == "height");
+    if !is_height {
+        return Err(format!(
+            "hands (hh) measure heights; give {id} in cm, mm, m or in"
+        ));
+    }
+    let m = super::hands_to_metres(v)?;
+    if !(min..=max).contains(&m) {
+        return Err(format!(
+            "{v} hh = {:.1} cm is outside {:.0}-{:.0} cm for {id}",
+            m * 100.0,
+            min * 100.0,
+            max * 100.0
+        ));
+    }
+    Ok(m)
 }
 
 /// Reads and parses the tape sheet at `path` (see [`parse_tape`]).
@@ -250,6 +282,36 @@ mod tests {
             Some((0.08, 0.35))
         );
         assert_eq!(TapeSheet::plausible_range("withers"), None);
+    }
+
+    #[test]
+    fn heights_in_hands_count_inches_after_the_point() {
+        let t = parse("id,value,unit\nwithers_height,14.2,hh\ncroup_height,10,HH\n").unwrap();
+        assert!((t.get("withers_height").unwrap() - 58.0 * 0.0254).abs() < 1e-12);
+        assert!((t.get("croup_height").unwrap() - 1.016).abs() < 1e-12);
+        let (at, e) = fails("id,value,unit\nwithers_height,14.4,hh\n");
+        assert_eq!((at.0, at.1), (2, 3), "{e}");
+        assert!(
+            e.contains("0 to 3") && e.contains("14 hands 2 inches"),
+            "{e}"
+        );
+        let (_, e) = fails("id,value,unit\nheart_girth,19,hh\n");
+        assert!(e.contains("hands (hh) measure heights"), "{e}");
+        let (_, e) = fails("id,value,unit\nwithers_height,40,hh\n");
+        assert!(e.contains("406.4 cm is outside 60-210 cm"), "{e}");
+        let (_, e) = fails("id,value,unit\nwithers_height,14.2,hands\n");
+        assert!(e.contains("did you mean `hh`"), "{e}");
+    }
+
+    #[test]
+    fn a_sheet_written_back_holds_the_shortest_decimals() {
+        let mut t = TapeSheet::new();
+        t.set("body_length", Some(1.1)).unwrap();
+        t.set("heart_girth", Some(1.35)).unwrap();
+        let csv = t.to_csv(Unit::Cm);
+        assert!(csv.contains("body_length,110,cm\n"), "{csv}");
+        assert!(csv.contains("heart_girth,135,cm\n"), "{csv}");
+        assert_eq!(parse(&csv).unwrap(), t);
     }
 
     #[test]

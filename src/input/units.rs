@@ -74,6 +74,69 @@ impl Unit {
     }
 }
 
+impl Unit {
+    /// `m` metres in this unit as the shortest decimal that reads back to exactly `m`
+    /// ([`Unit::to_metres`]): 1.1 m is `110` cm, not `110.00000000000001`. Every value
+    /// typed in this unit has one; a computed value that has none (1/3 m in cm) is written
+    /// as the unit's nearest float, which reads back within a bit or two.
+    pub fn format_metres(self, m: f64) -> String {
+        let v = self.from_metres(m);
+        if !v.is_finite() {
+            return format!("{v}");
+        }
+        let back = |s: &str| s.parse::<f64>().is_ok_and(|x| self.to_metres(x) == m);
+        for digits in 0..=17 {
+            let s = format!("{v:.digits$}");
+            if back(&s) {
+                return s;
+            }
+        }
+        // The conversion rounds: a neighbouring float of the unit may be the one that
+        // reads back (1/3 m is no decimal of cm divided by 100, but a float next to it is).
+        let (mut up, mut down) = (v, v);
+        for _ in 0..8 {
+            (up, down) = (up.next_up(), down.next_down());
+            for w in [up, down] {
+                let s = format!("{w}");
+                if back(&s) {
+                    return s;
+                }
+            }
+        }
+        format!("{v}")
+    }
+}
+
+/// Metres in one hand (4 inches), the unit of horses' heights in Britain, Ireland, the
+/// USA and Australia.
+pub const HAND_M: f64 = 0.1016;
+
+/// Whether `unit` names hands (`hh`, any case).
+pub fn is_hands(unit: &str) -> bool {
+    unit.trim().eq_ignore_ascii_case("hh")
+}
+
+/// A height typed in hands, in metres: `14.2` hh is 14 hands 2 inches (the digit after
+/// the point counts inches, 0 to 3), 1.4732 m.
+///
+/// # Errors
+/// A value that is not positive, or whose digits after the point are not one inch count
+/// of 0 to 3 (`14.4`, `14.25`), with what hands mean.
+pub fn hands_to_metres(v: f64) -> Result<f64, String> {
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("{v} hh is not a height"));
+    }
+    let hands = v.floor();
+    let tenths = (v - hands) * 10.0;
+    let inches = tenths.round();
+    if (tenths - inches).abs() > 1e-6 || inches > 3.0 {
+        return Err(format!(
+            "{v} hh: the digit after the point counts inches, 0 to 3 (14.2 hh is 14 hands 2 inches; a hand is 4 in)"
+        ));
+    }
+    Ok(hands * HAND_M + inches * 0.0254)
+}
+
 impl fmt::Display for Unit {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
@@ -107,6 +170,9 @@ pub(crate) fn unit_hint(typed: &str) -> String {
     let t = t.trim_end_matches('.');
     let meant = match t {
         "inch" | "inches" | "\"" | "''" | "ins" => "in",
+        "hands" | "hand" | "h" | "hh" => {
+            return " (did you mean `hh`, hands? for heights on a tape sheet only)".to_string();
+        }
         "metre" | "metres" | "meter" | "meters" | "mtr" | "mt" => "m",
         "centimetre" | "centimetres" | "centimeter" | "centimeters" | "cms" => "cm",
         "millimetre" | "millimetres" | "millimeter" | "millimeters" | "mms" => "mm",
@@ -140,6 +206,43 @@ mod tests {
             assert!((back - 1.234_567).abs() < 1e-15, "{u}");
             assert!((u.to_metres(1.0) - u.metres()).abs() < 1e-18, "{u}");
         }
+    }
+
+    #[test]
+    fn written_values_are_the_shortest_decimal_that_reads_back() {
+        assert_eq!(Unit::Cm.format_metres(1.1), "110");
+        assert_eq!(Unit::Cm.format_metres(1.025), "102.5");
+        assert_eq!(Unit::Mm.format_metres(0.3), "300");
+        assert_eq!(Unit::In.format_metres(1.0287), "40.5");
+        // What an operator typed reads back exactly, in every unit.
+        for typed in ["110", "102.5", "14.25", "0.3", "1234.5678"] {
+            let x: f64 = typed.parse().unwrap();
+            for u in Unit::ALL {
+                let m = u.to_metres(x);
+                let s = u.format_metres(m);
+                assert_eq!(u.to_metres(s.parse().unwrap()), m, "{u} {typed} -> {s}");
+            }
+        }
+        // Any other value reads back to the last bit or two (1/3 m is no float of cm
+        // divided by 100).
+        for m in [1.0 / 3.0, 2.0f64.sqrt(), 1e-7, 0.1016 * 14.5] {
+            for u in Unit::ALL {
+                let s = u.format_metres(m);
+                let back = u.to_metres(s.parse().unwrap());
+                assert!((back - m).abs() <= 4.0 * f64::EPSILON * m, "{u} {s}");
+            }
+        }
+    }
+
+    #[test]
+    fn hands_count_inches_after_the_point() {
+        assert!((hands_to_metres(14.2).unwrap() - 58.0 * 0.0254).abs() < 1e-12);
+        assert!((hands_to_metres(16.0).unwrap() - 1.6256).abs() < 1e-12);
+        assert!((hands_to_metres(10.3).unwrap() - 43.0 * 0.0254).abs() < 1e-12);
+        assert!(hands_to_metres(14.4).unwrap_err().contains("0 to 3"));
+        assert!(hands_to_metres(14.25).is_err());
+        assert!(hands_to_metres(-1.0).is_err());
+        assert!(is_hands(" HH ") && !is_hands("h"));
     }
 
     #[test]
