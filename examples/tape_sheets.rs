@@ -10,18 +10,6 @@ use canter::synth::{Preset, SynthOptions, synth};
 
 /// The three a vet takes for weight.
 const THREE: [&str; 3] = ["withers_height", "heart_girth", "body_length"];
-/// The bundled pony sheet's nine.
-const NINE: [&str; 9] = [
-    "withers_height",
-    "croup_height",
-    "body_length",
-    "heart_girth",
-    "chest_width",
-    "hip_width",
-    "head_length",
-    "neck_length",
-    "fore_cannon_circumference",
-];
 
 fn main() -> anyhow::Result<()> {
     let rows = std::env::args().any(|a| a == "--rows");
@@ -31,6 +19,12 @@ fn main() -> anyhow::Result<()> {
     let info = canter::protocol::tape();
     let pony =
         canter::input::load_tape(format!("{dir}/protocols/examples/pony-tape.csv").as_ref())?;
+    // The bundled pony sheet's nine, the sheet an owner fills in.
+    let nine: Vec<&str> = pony
+        .iter()
+        .filter(|(_, v)| v.is_some())
+        .map(|(id, _)| id)
+        .collect();
     let mut sheets: Vec<(String, Vec<Option<f64>>)> = vec![(
         "pony-tape.csv".into(),
         pony.iter().map(|(_, v)| v).collect(),
@@ -52,7 +46,7 @@ fn main() -> anyhow::Result<()> {
                 },
             );
             let all = canter::measure::tape(&s.truth);
-            for (name, keep) in [("3", &THREE[..]), ("9", &NINE[..]), ("30", &[][..])] {
+            for (name, keep) in [("3", &THREE[..]), ("9", &nine[..]), ("30", &[][..])] {
                 let v: Vec<Option<f64>> = all
                     .iter()
                     .zip(info)

@@ -942,6 +942,9 @@ pub fn morph_input(
     let (mut m, input, tape) = match input {
         Input::Markers(pts) => (morph::from_markers(canonical, pts)?, "markers", None),
         Input::Tape(values) => {
+            if let Some(why) = crate::input::proportions::contradiction(values) {
+                anyhow::bail!("the sheet contradicts itself: {why}");
+            }
             let fit = morph::sheet_fit::fit_sheet(canonical, rbf, values)?;
             steps = Some(fit.steps);
             (fit.morph, "tape", Some((values, fit.moved)))
@@ -962,9 +965,20 @@ pub fn morph_input(
             let remeasured = crate::measure::tape(&m.model);
             let mut rows = tape_fits(canonical, rbf, values, &remeasured, flagging);
             let info = crate::protocol::tape();
+            let misfits = crate::input::proportions::misfits(values);
             for r in &mut rows {
                 if let Some(k) = info.iter().position(|t| t.id == r.id) {
                     r.moved = moved.get(k).cloned().unwrap_or_default();
+                }
+                // A proportion no horse has names its culprit, beside (or without) the
+                // others' prediction.
+                if let Some(m) = misfits.iter().find(|m| m.id == r.id) {
+                    let said = format!("entered {:.1} cm {}", r.entered_m * 100.0, m.reason);
+                    r.reason = Some(match r.reason.take() {
+                        Some(was) => format!("{was}; {said}"),
+                        None => said,
+                    });
+                    r.flagged = true;
                 }
             }
             (markers(&m, &[]), rows)

@@ -12,6 +12,25 @@ fn morph(values: Vec<Option<f64>>) -> MorphReport {
         .report
 }
 
+/// The ids of the bundled pony sheet: the nine an owner fills in.
+fn owners_nine() -> Vec<&'static str> {
+    let sheet = canter::input::load_tape(&root().join("protocols/examples/pony-tape.csv"))
+        .expect("pony sheet");
+    sheet
+        .iter()
+        .filter(|(_, v)| v.is_some())
+        .map(|(id, _)| id)
+        .collect()
+}
+
+/// The measurements `keep` of `all` (every one when `keep` is empty).
+fn only(all: &[Option<f64>], keep: &[&str]) -> Vec<Option<f64>> {
+    all.iter()
+        .zip(canter::protocol::tape())
+        .map(|(v, t)| v.filter(|_| keep.is_empty() || keep.contains(&t.id.as_str())))
+        .collect()
+}
+
 fn is_girth(id: &str) -> bool {
     canter::protocol::tape()
         .iter()
@@ -72,18 +91,8 @@ fn the_bundled_pony_sheet_is_met_on_the_skin() {
 
 #[test]
 fn sheets_of_three_nine_and_thirty_measurements_off_the_presets_are_met() {
-    let info = canter::protocol::tape();
-    let nine = [
-        "withers_height",
-        "croup_height",
-        "body_length",
-        "heart_girth",
-        "chest_width",
-        "hip_width",
-        "head_length",
-        "neck_length",
-        "fore_cannon_circumference",
-    ];
+    let nine = owners_nine();
+    assert_eq!(nine.len(), 9);
     let s = synth(
         canonical(),
         &SynthOptions {
@@ -94,12 +103,9 @@ fn sheets_of_three_nine_and_thirty_measurements_off_the_presets_are_met() {
         },
     );
     let all = canter::measure::tape(&s.truth);
-    for keep in [&nine[..3], &nine[..], &[][..]] {
-        let sheet: Vec<Option<f64>> = all
-            .iter()
-            .zip(info)
-            .map(|(v, t)| v.filter(|_| keep.is_empty() || keep.contains(&t.id.as_str())))
-            .collect();
+    let vet = ["withers_height", "heart_girth", "body_length"];
+    for keep in [&vet[..], &nine[..], &[][..]] {
+        let sheet = only(&all, keep);
         let n = sheet.iter().flatten().count();
         let r = morph(sheet);
         // Thirty measurements over-determine the legs and the trunk (more lengths than
@@ -145,4 +151,58 @@ fn the_stations_measure_a_girth_as_the_whole_skin_does() {
         let (a, b) = (at_stations[k].unwrap(), on_skin[k].unwrap());
         assert!((a - b).abs() <= 1e-6 * b, "{}: {a} vs {b}", t.id);
     }
+}
+
+#[test]
+fn a_withers_height_typed_18_cm_high_is_flagged_beside_the_croup() {
+    // A riding horse's nine measurements from its truth, the withers typed 18 cm high:
+    // plausible alone (0.6-2.1 m), not beside the croup height and body length.
+    let s = synth(
+        canonical(),
+        &SynthOptions {
+            preset: Preset::Riding,
+            seed: 7,
+            noise: 0.0,
+            scale: 1.0,
+        },
+    );
+    let mut sheet = only(&canter::measure::tape(&s.truth), &owners_nine());
+    assert!(morph(sheet.clone()).flagged.is_empty());
+    sheet[0] = sheet[0].map(|v| v + 0.18);
+    let r = morph(sheet);
+    let w = r
+        .measurements
+        .iter()
+        .find(|m| m.id == "withers_height")
+        .unwrap();
+    assert!(w.flagged, "{:?}", r.measurements);
+    let why = w.reason.as_deref().unwrap_or("");
+    assert!(why.contains("croup_height / withers_height"), "{why}");
+}
+
+#[test]
+fn a_sheet_no_horse_has_is_refused_and_the_last_good_morph_kept() {
+    let d = crate::util::tempdir();
+    let dir = d.path();
+    std::fs::write(
+        dir.join("good.csv"),
+        "id,value,unit\nwithers_height,102,cm\nheart_girth,135,cm\nchest_width,30,cm\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("bad.csv"),
+        "id,value,unit\nwithers_height,102,cm\nheart_girth,85,cm\nchest_width,45,cm\n",
+    )
+    .unwrap();
+    let o = crate::util::canter(dir, &["morph", "--tape", "good.csv", "--out", "m"]);
+    assert!(o.status.success(), "{}", crate::util::stderr(&o));
+    let before = std::fs::read(dir.join("m/report.json")).unwrap();
+    let o = crate::util::canter(dir, &["morph", "--tape", "bad.csv", "--out", "m"]);
+    assert!(!o.status.success());
+    let e = crate::util::stderr(&o);
+    assert!(
+        e.contains("heart_girth 85.0 cm") && e.contains("chest_width 45.0 cm"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(dir.join("m/report.json")).unwrap(), before);
 }

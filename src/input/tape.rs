@@ -316,44 +316,7 @@ mod tests {
 
     #[test]
     fn the_reference_breed_sets_are_plausible() {
-        // horse-anatomy.md §2.6: Shetland pony, riding horse, Percheron (metres).
-        let sets: [&[(&str, f64)]; 3] = [
-            &[
-                ("withers_height", 1.02),
-                ("croup_height", 1.03),
-                ("body_length", 1.10),
-                ("heart_girth", 1.35),
-                ("fore_cannon_circumference", 0.14),
-                ("chest_width", 0.30),
-                ("hip_width", 0.36),
-                ("head_length", 0.42),
-                ("neck_length", 0.50),
-            ],
-            &[
-                ("withers_height", 1.63),
-                ("croup_height", 1.64),
-                ("body_length", 1.65),
-                ("heart_girth", 1.92),
-                ("fore_cannon_circumference", 0.205),
-                ("chest_width", 0.42),
-                ("hip_width", 0.54),
-                ("head_length", 0.60),
-                ("neck_length", 0.85),
-                ("croup_length", 0.52),
-                ("head_width", 0.204),
-            ],
-            &[
-                ("withers_height", 1.65),
-                ("croup_height", 1.65),
-                ("body_length", 1.72),
-                ("heart_girth", 2.12),
-                ("fore_cannon_circumference", 0.245),
-                ("chest_width", 0.55),
-                ("hip_width", 0.64),
-                ("head_length", 0.64),
-                ("neck_length", 0.80),
-            ],
-        ];
+        let sets = testutil::BREED_SETS;
         for set in sets {
             for (id, v) in set {
                 let (lo, hi) = TapeSheet::plausible_range(id).unwrap();
