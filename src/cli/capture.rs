@@ -885,6 +885,12 @@ impl App {
                     RowState::Todo
                 },
                 flagged: self.flagged.contains(id),
+                value: s
+                    .values
+                    .get(i)
+                    .copied()
+                    .flatten()
+                    .map(|v| format!("{} cm", crate::input::Unit::Cm.format_metres(v))),
             })
             .collect();
         let (description, role) = match s.mode {
@@ -987,6 +993,18 @@ impl App {
                 .rebase
                 .as_ref()
                 .map(|r| (r.points.len(), s.rebase_fit().map(|f| f.1))),
+            weight_kg: match s.mode {
+                Mode::Tape => {
+                    let value = |id: &str| {
+                        let k = s.ids.iter().position(|i| i == id)?;
+                        s.values.get(k).copied().flatten()
+                    };
+                    value("heart_girth")
+                        .zip(value("body_length"))
+                        .map(|(g, l)| crate::weight::formula_kg(g, l))
+                }
+                Mode::Markers => None,
+            },
             help: self.help,
             no_color: self.no_color,
         }

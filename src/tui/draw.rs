@@ -327,19 +327,33 @@ fn entry_lines(view: &CaptureView, th: Theme, w: usize) -> Vec<Line<'static>> {
     let mut out = Vec::new();
     if let Some(row) = view.rows.get(view.current) {
         let mut spans = vec![Span::styled(truncate(&row.id, w), th.current())];
-        let note = match (row.flagged, row.state) {
-            (true, _) => Some(("flagged: retake?", th.flagged())),
-            (false, RowState::Taken) => Some(("taken: capturing again replaces it", th.faint())),
-            (false, RowState::Skipped) => Some(("skipped", th.faint())),
-            (false, RowState::Todo) => None,
+        let was = row
+            .value
+            .as_ref()
+            .map(|v| format!("was {v}; type again to replace it"));
+        let note = match (row.flagged, row.state, was) {
+            (true, _, Some(was)) => Some((format!("flagged, {was}"), th.flagged())),
+            (true, _, None) => Some(("flagged: retake?".to_string(), th.flagged())),
+            (false, RowState::Taken, Some(was)) => Some((was, th.faint())),
+            (false, RowState::Taken, None) => {
+                Some(("taken: capturing again replaces it".to_string(), th.faint()))
+            }
+            (false, RowState::Skipped, _) => Some(("skipped".to_string(), th.faint())),
+            (false, RowState::Todo, _) => None,
         };
-        if let Some((note, style)) = note
-            && row.id.chars().count() + 2 + note.chars().count() <= w
-        {
-            spans.push(Span::raw("  "));
-            spans.push(Span::styled(note, style));
+        match note {
+            Some((note, style)) if row.id.chars().count() + 2 + note.chars().count() <= w => {
+                spans.push(Span::raw("  "));
+                spans.push(Span::styled(note, style));
+                out.push(Line::from(spans));
+            }
+            // Too long beside the id: on a line of its own.
+            Some((note, style)) => {
+                out.push(Line::from(spans));
+                out.push(Line::from(Span::styled(truncate(&note, w), style)));
+            }
+            None => out.push(Line::from(spans)),
         }
-        out.push(Line::from(spans));
     }
     for l in wrap(&view.description, w) {
         if !l.is_empty() {
@@ -547,6 +561,9 @@ fn draw_rows(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme, detai
     if flagged > 0 {
         title.push_str(&format!("· {flagged} flagged "));
     }
+    if let Some(kg) = view.weight_kg.filter(|_| detail) {
+        title.push_str(&format!("· weight ≈ {kg:.0} kg "));
+    }
     let block = Block::new()
         .borders(Borders::TOP)
         .border_style(th.border())
@@ -570,14 +587,25 @@ fn draw_rows(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme, detai
         .map(|r| r.id.chars().count())
         .max()
         .unwrap_or(0);
+    let value_w = view
+        .rows
+        .iter()
+        .skip(start)
+        .take(n)
+        .filter_map(|r| r.value.as_ref().map(|v| v.chars().count()))
+        .max()
+        .unwrap_or(0);
     let mut lines = Vec::new();
     for (i, row) in view.rows.iter().enumerate().skip(start).take(n) {
         let here = i == view.current;
         let mut text = format!("{} {:>2} {}", glyph(row), i + 1, row.id);
         if detail && let Some(t) = tape.iter().find(|t| t.id == row.id) {
-            let pad = (id_w + 7).saturating_sub(text.chars().count());
+            let pad = (id_w + 6).saturating_sub(text.chars().count());
             text.push_str(&" ".repeat(pad));
-            text.push_str(&t.instrument);
+            text.push_str(&format!("{:8}", t.instrument));
+            if let Some(v) = &row.value {
+                text.push_str(&format!(" {v:>value_w$}"));
+            }
         }
         let text = truncate(&format!("{}{text}", if here { "▶" } else { " " }), w);
         let style = if here {
@@ -993,6 +1021,7 @@ mod tests {
                     RowState::Todo
                 },
                 flagged: flagged.contains(&m.id.as_str()),
+                value: None,
             })
             .collect();
         let current = rows
@@ -1045,6 +1074,7 @@ mod tests {
             status_is_warning: false,
             report: ReportPanel::default(),
             rebase: None,
+            weight_kg: None,
             help: false,
             no_color: false,
         }
@@ -1087,6 +1117,7 @@ mod tests {
                     RowState::Todo
                 },
                 flagged: false,
+                value: (i < current && i != 3).then(|| format!("{} cm", 40 + 5 * i)),
             })
             .collect();
         let t = &protocol[current];
@@ -1108,6 +1139,7 @@ mod tests {
             status_is_warning: false,
             report: ReportPanel::default(),
             rebase: None,
+            weight_kg: (current >= 10).then_some(168.75),
             help: false,
             no_color: false,
         }
@@ -1159,6 +1191,22 @@ mod tests {
     fn tape_with_typed_input() {
         let v = tape_view(10, "182.5 c");
         insta::assert_snapshot!("tape", render(&v, 80, 24).backend());
+    }
+
+    #[test]
+    fn tape_retake_shows_the_value_entered() {
+        // On a measurement already taken: its value beside the tick and above the entry.
+        let mut v = tape_view(10, "");
+        v.current = 6;
+        let screen = format!("{:?}", render(&v, 80, 24).backend());
+        assert!(
+            screen.contains("was 70 cm; type again to replace it"),
+            "{screen}"
+        );
+        assert!(
+            screen.contains("stifle_height         stick    70 cm"),
+            "{screen}"
+        );
     }
 
     #[test]

@@ -20,6 +20,8 @@ pub struct Row {
     pub state: RowState,
     /// Flagged by the report (drawn in red).
     pub flagged: bool,
+    /// The value entered, as shown (`110 cm`; tape entries only).
+    pub value: Option<String>,
 }
 
 /// Where an entry stands.
@@ -154,6 +156,9 @@ pub struct CaptureView {
     /// Re-basing in progress: markers re-taken from the new base so far, and the fit's
     /// r.m.s. (mm) once three are in.
     pub rebase: Option<(usize, Option<f64>)>,
+    /// Tape: the weight by the girth and length formula once both are entered, kg
+    /// ([`crate::weight::formula_kg`]).
+    pub weight_kg: Option<f64>,
     /// The help overlay is open.
     pub help: bool,
     /// Draw without colour (NO_COLOR).
