@@ -14,7 +14,7 @@ mod units;
 
 pub use markers::{MARKER_REACH_M, MarkerSet, load_markers, parse_markers};
 pub use tape::{PLAUSIBLE_RANGES, PlausibleRange, TapeSheet, hands_within, load_tape, parse_tape};
-pub use units::{HAND_M, Unit, UnknownUnit, hands_to_metres, is_hands};
+pub use units::{HAND_M, Unit, UnitSet, UnknownUnit, hands_to_metres, is_hands};
 
 use csv::StringRecord;
 use std::path::{Path, PathBuf};
@@ -306,7 +306,7 @@ pub enum InputError {
     },
     /// A value outside the range plausible for a horse. Check the unit (the message suggests
     /// one that would fit) and the reading.
-    #[error("{at}: {}", range_message(text, *unit, *min, *max, *id))]
+    #[error("{at}: {}", range_message(text, *unit, *min, *max, *id, *suggest))]
     OutOfRange {
         /// Where.
         at: InputLocation,
@@ -320,6 +320,10 @@ pub enum InputError {
         max: f64,
         /// The measurement whose range it is; `None` for a marker coordinate.
         id: Option<&'static str>,
+        /// The units to suggest, when the rest of the sheet was looked at (a tape sheet:
+        /// only those in which the value also fits the other entries' proportions);
+        /// `None`: every unit in which the value is within the range.
+        suggest: Option<UnitSet>,
     },
     /// The marker set lacks markers that a stage needs. Digitize the markers listed.
     #[error(
@@ -400,22 +404,26 @@ fn unit_message(found: &str) -> String {
 
 /// `192 m is outside 0.8-2.8 m for heart_girth; did you mean cm?`, with the range also in
 /// the typed unit when that is not metres.
-fn range_message(text: &str, unit: Unit, min: f64, max: f64, id: Option<&str>) -> String {
+fn range_message(
+    text: &str,
+    unit: Unit,
+    min: f64,
+    max: f64,
+    id: Option<&str>,
+    suggest: Option<UnitSet>,
+) -> String {
     let subject = match id {
         Some(id) => format!("for {id}"),
         None => "for a marker coordinate (any digitizer frame)".to_string(),
     };
     // Suggest the units that would have made the value plausible.
-    let fits: Vec<&str> = Unit::ALL
-        .into_iter()
-        .filter(|u| {
-            *u != unit
-                && text
-                    .parse::<f64>()
-                    .is_ok_and(|v| (min..=max).contains(&u.to_metres(v)))
-        })
-        .map(Unit::name)
-        .collect();
+    let fits: Vec<&str> = match suggest {
+        Some(units) => units.iter().map(Unit::name).collect(),
+        None => units_within(text, unit, (min, max))
+            .into_iter()
+            .map(Unit::name)
+            .collect(),
+    };
     let hint = match fits.split_last() {
         None => String::new(),
         Some((last, [])) => format!("; did you mean {last}?"),
@@ -434,6 +442,19 @@ fn range_message(text: &str, unit: Unit, min: f64, max: f64, id: Option<&str>) -
             span(min, max)
         )
     }
+}
+
+/// The units other than `unit` in which `text` is within `min..=max` metres.
+fn units_within(text: &str, unit: Unit, (min, max): (f64, f64)) -> Vec<Unit> {
+    Unit::ALL
+        .into_iter()
+        .filter(|u| {
+            *u != unit
+                && text
+                    .parse::<f64>()
+                    .is_ok_and(|v| (min..=max).contains(&u.to_metres(v)))
+        })
+        .collect()
 }
 
 /// A number for a message: four significant digits, no trailing zeros.
@@ -607,6 +628,7 @@ impl Row<'_> {
             min,
             max,
             id,
+            suggest: None,
         })
     }
 }

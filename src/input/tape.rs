@@ -192,7 +192,10 @@ impl TapeSheet {
 /// ```
 pub fn parse_tape(text: &str, file: &Path) -> Result<TapeSheet, InputError> {
     let mut sheet = TapeSheet::new();
-    read_sheet(text, file, SheetKind::Tape, |row| {
+    // The first value out of its range waits for the rest of the sheet, so that its "did
+    // you mean" names only units in which it also fits the other entries.
+    let mut held: Option<(InputError, usize, f64)> = None;
+    let read = read_sheet(text, file, SheetKind::Tape, |row| {
         let hands = super::is_hands(row.text(2));
         let Some(v) = row.number(1)? else {
             return if hands { Ok(()) } else { row.optional_unit(2) };
@@ -206,12 +209,59 @@ pub fn parse_tape(text: &str, file: &Path) -> Result<TapeSheet, InputError> {
                 message,
             })?
         } else {
-            row.metres_within(1, v, row.unit(2)?, range, Some(row.id))?
+            match row.metres_within(1, v, row.unit(2)?, range, Some(row.id)) {
+                Ok(m) => m,
+                Err(e @ InputError::OutOfRange { .. }) if held.is_none() => {
+                    held = Some((e, row.index, v));
+                    return Ok(());
+                }
+                Err(e) => return Err(e),
+            }
         };
         sheet.values.put(row.index, Some(m));
         Ok(())
-    })?;
+    });
+    if let Some((mut e, k, v)) = held {
+        suggest_within_sheet(&mut e, &sheet, k, v);
+        return Err(e);
+    }
+    read?;
     Ok(sheet)
+}
+
+/// Narrows an out-of-range error's unit suggestions to those in which the value `v` of
+/// measurement `k` also fits the proportions of the other entries of `sheet`
+/// ([`super::proportions`]).
+fn suggest_within_sheet(e: &mut InputError, sheet: &TapeSheet, k: usize, v: f64) {
+    let InputError::OutOfRange {
+        text,
+        unit,
+        min,
+        max,
+        id,
+        suggest,
+        ..
+    } = e
+    else {
+        return;
+    };
+    let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
+    let fits = |u: &Unit| {
+        let mut trial = values.clone();
+        if let Some(x) = trial.get_mut(k) {
+            *x = Some(u.to_metres(v));
+        }
+        super::proportions::contradiction(&trial).is_none()
+            && !super::proportions::misfits(&trial)
+                .iter()
+                .any(|m| Some(m.id) == *id)
+    };
+    *suggest = Some(
+        super::units_within(text, *unit, (*min, *max))
+            .into_iter()
+            .filter(fits)
+            .collect(),
+    );
 }
 
 /// A height of `id` typed as `v` hands, in metres, within `range` metres; else what is
@@ -301,6 +351,20 @@ mod tests {
         assert!(e.contains("406.4 cm is outside 60-210 cm"), "{e}");
         let (_, e) = fails("id,value,unit\nwithers_height,14.2,hands\n");
         assert!(e.contains("did you mean `hh`"), "{e}");
+    }
+
+    #[test]
+    fn a_unit_is_suggested_only_when_the_value_then_fits_the_rest_of_the_sheet() {
+        // 50 in is 127 cm: a withers height beside a croup of 128 cm, not of 163 cm.
+        let (_, e) = fails("id,value,unit\nwithers_height,50,cm\ncroup_height,128,cm\n");
+        assert!(e.ends_with("for withers_height; did you mean in?"), "{e}");
+        let (_, e) = fails("id,value,unit\nwithers_height,50,cm\ncroup_height,163,cm\n");
+        assert!(e.ends_with("for withers_height"), "{e}");
+        // The first problem in file order is still the one reported.
+        let (at, e) = fails("id,value,unit\nwithers_height,50,cm\nwithers,1,cm\n");
+        assert_eq!(at.0, 2, "{e}");
+        let (at, _) = fails("id,value,unit\nwither,1,cm\nwithers_height,50,cm\n");
+        assert_eq!(at.0, 2);
     }
 
     #[test]

@@ -107,6 +107,29 @@ impl Unit {
     }
 }
 
+/// A set of [`Unit`]s, one bit each (small enough to travel inside an error).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct UnitSet(u8);
+
+impl UnitSet {
+    /// The units in the set, in [`Unit::ALL`] order.
+    pub fn iter(self) -> impl Iterator<Item = Unit> {
+        Unit::ALL
+            .into_iter()
+            .enumerate()
+            .filter(move |(i, _)| self.0 & (1 << i) != 0)
+            .map(|(_, u)| u)
+    }
+}
+
+impl FromIterator<Unit> for UnitSet {
+    fn from_iter<I: IntoIterator<Item = Unit>>(units: I) -> Self {
+        UnitSet(units.into_iter().fold(0, |bits, u| {
+            bits | Unit::ALL.iter().position(|a| *a == u).map_or(0, |i| 1 << i)
+        }))
+    }
+}
+
 /// Metres in one hand (4 inches), the unit of horses' heights in Britain, Ireland, the
 /// USA and Australia.
 pub const HAND_M: f64 = 0.1016;
