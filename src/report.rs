@@ -747,6 +747,13 @@ impl MorphReport {
             "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, rest state {:.1} ms, total {:.0} ms",
             t.components, t.skin, t.report, t.rest, t.total
         );
+        if self.weight.is_none() && self.body_length_m < crate::weight::MIN_BODY_LENGTH_M {
+            let _ = writeln!(
+                s,
+                "weight: not estimated: a body {:.1} cm long is a scale model, not a horse",
+                self.body_length_m * 100.0
+            );
+        }
         if let Some(w) = &self.weight {
             let _ = writeln!(
                 s,

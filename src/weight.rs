@@ -17,6 +17,11 @@ pub const DENSITY_KG_M3: f64 = 950.0;
 /// five breeds) put it within about 5-10 % on riding horses; it underestimates drafts.
 pub const FORMULA_DIVISOR_CM3_PER_KG: f64 = 11_880.0;
 
+/// The shortest body (point of shoulder to point of buttock, metres) weighed: the body
+/// length's plausible minimum for a live horse ([`crate::input::PLAUSIBLE_RANGES`]); a
+/// shorter one is a scale model, whose weight at a horse's density says nothing.
+pub const MIN_BODY_LENGTH_M: f64 = 0.6;
+
 /// The two weight estimates of one horse.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WeightEstimate {
@@ -37,10 +42,10 @@ pub struct WeightEstimate {
 
 /// The weight of the horse whose skin is `skin` from its volume, and from `girth_m` and
 /// `length_m` by the formula. `None` for a skin that encloses nothing (or is wound inside
-/// out) or a girth or length that is not positive.
+/// out), a girth that is not positive, or a body shorter than [`MIN_BODY_LENGTH_M`].
 pub fn estimate(skin: &TriMesh, girth_m: f64, length_m: f64) -> Option<WeightEstimate> {
     let volume = skin.volume();
-    if !(volume.is_finite() && volume > 0.0 && girth_m > 0.0 && length_m > 0.0) {
+    if !(volume.is_finite() && volume > 0.0 && girth_m > 0.0 && length_m >= MIN_BODY_LENGTH_M) {
         return None;
     }
     let from_volume = volume * DENSITY_KG_M3;
@@ -86,6 +91,8 @@ mod tests {
         );
         assert!((w.from_volume_kg - w.volume_m3 * DENSITY_KG_M3).abs() < 1e-9);
         assert!(estimate(&ball, 0.0, 1.0).is_none());
+        // A 1:9 scale model's body is not weighed.
+        assert!(estimate(&ball, 1.0, 0.186).is_none());
         assert!(estimate(&TriMesh::default(), 1.0, 1.0).is_none());
     }
 }
