@@ -949,8 +949,8 @@ pub fn morph_input(
     let (mut m, input, tape) = match input {
         Input::Markers(pts) => (morph::from_markers(canonical, pts)?, "markers", None),
         Input::Tape(values) => {
-            if let Some(why) = crate::input::proportions::contradiction(values) {
-                anyhow::bail!("the sheet contradicts itself: {why}");
+            if let Some(c) = crate::input::proportions::contradiction(values) {
+                anyhow::bail!("the sheet contradicts itself: {}", c.message);
             }
             let fit = morph::sheet_fit::fit_sheet(canonical, rbf, values)?;
             steps = Some(fit.steps);

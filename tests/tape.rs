@@ -201,8 +201,11 @@ fn a_sheet_no_horse_has_is_refused_and_the_last_good_morph_kept() {
     assert!(!o.status.success());
     let e = crate::util::stderr(&o);
     assert!(
-        e.contains("heart_girth 85.0 cm") && e.contains("chest_width 45.0 cm"),
+        e.contains("bad.csv:4:2")
+            && e.contains("heart_girth 85.0 cm")
+            && e.contains("chest_width 45.0 cm"),
         "{e}"
     );
+    assert!(e.contains("(the other row: line 3)"), "{e}");
     assert_eq!(std::fs::read(dir.join("m/report.json")).unwrap(), before);
 }

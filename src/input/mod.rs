@@ -295,6 +295,17 @@ pub enum InputError {
         /// The expected columns.
         columns: String,
     },
+    /// Two entries no horse has together (a knee above the elbow, a girth under twice the
+    /// chest's width): one of the two rows is wrong.
+    #[error("{at}: the sheet contradicts itself: {message} (the other row: line {other_line})")]
+    Contradiction {
+        /// The later of the two rows.
+        at: InputLocation,
+        /// The line of the other.
+        other_line: usize,
+        /// What is wrong, naming both with their values.
+        message: String,
+    },
     /// A height typed in hands that is not one (`14.4 hh`), or hands given for a
     /// measurement that is not a height.
     #[error("{at}: {message}")]
@@ -369,6 +380,7 @@ impl InputError {
             | InputError::Incomplete { at }
             | InputError::ExtraField { at, .. }
             | InputError::Hands { at, .. }
+            | InputError::Contradiction { at, .. }
             | InputError::OutOfRange { at, .. } => Some(at),
             InputError::Read { .. }
             | InputError::MissingMarkers { .. }

@@ -199,9 +199,18 @@ pub fn misfits(sheet: &[Option<f64>]) -> Vec<Misfit> {
     out
 }
 
+/// Two entries no horse has together.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Contradiction {
+    /// The two measurements' ids.
+    pub ids: [&'static str; 2],
+    /// What is wrong, naming both with their values.
+    pub message: String,
+}
+
 /// The first pair of entries of `sheet` that no horse has (a knee above the elbow, a girth
-/// under twice the chest's width), as a sentence naming both; `None` when there is none.
-pub fn contradiction(sheet: &[Option<f64>]) -> Option<String> {
+/// under twice the chest's width); `None` when there is none.
+pub fn contradiction(sheet: &[Option<f64>]) -> Option<Contradiction> {
     let value = |id: &str| {
         let k = crate::protocol::tape().iter().position(|t| t.id == id)?;
         sheet.get(k).copied().flatten()
@@ -210,21 +219,27 @@ pub fn contradiction(sheet: &[Option<f64>]) -> Option<String> {
         if let (Some(h), Some(l)) = (value(high), value(low))
             && l >= h
         {
-            return Some(format!(
-                "{low} {:.1} cm is not less than {high} {:.1} cm: {why}; one of the two rows is wrong",
-                l * 100.0,
-                h * 100.0
-            ));
+            return Some(Contradiction {
+                ids: [low, high],
+                message: format!(
+                    "{low} {:.1} cm is not less than {high} {:.1} cm: {why}; one of the two rows is wrong",
+                    l * 100.0,
+                    h * 100.0
+                ),
+            });
         }
     }
     if let (Some(g), Some(w)) = (value("heart_girth"), value("chest_width"))
         && g < 2.0 * w
     {
-        return Some(format!(
-            "heart_girth {:.1} cm is less than twice chest_width {:.1} cm: a tape around the chest is longer than twice its width; one of the two rows is wrong",
-            g * 100.0,
-            w * 100.0
-        ));
+        return Some(Contradiction {
+            ids: ["heart_girth", "chest_width"],
+            message: format!(
+                "heart_girth {:.1} cm is less than twice chest_width {:.1} cm: a tape around the chest is longer than twice its width; one of the two rows is wrong",
+                g * 100.0,
+                w * 100.0
+            ),
+        });
     }
     None
 }
@@ -281,16 +296,16 @@ mod tests {
     fn a_girth_under_twice_the_chest_and_a_knee_above_the_elbow_are_contradictions() {
         let mut s = breeds()[0].clone();
         s[10] = Some(0.55);
-        let e = contradiction(&s).expect("contradiction");
+        let c = contradiction(&s).expect("contradiction");
+        assert_eq!(c.ids, ["heart_girth", "chest_width"]);
+        let e = c.message;
         assert!(
             e.contains("heart_girth 55.0 cm") && e.contains("chest_width 30.0 cm"),
             "{e}"
         );
         let s = sheet(&[("elbow_height", 0.5), ("knee_height", 0.6)]);
-        assert!(
-            contradiction(&s)
-                .expect("knee")
-                .starts_with("knee_height 60.0 cm")
-        );
+        let c = contradiction(&s).expect("knee");
+        assert!(c.message.starts_with("knee_height 60.0 cm"), "{c:?}");
+        assert_eq!(c.ids, ["knee_height", "elbow_height"]);
     }
 }

@@ -195,7 +195,11 @@ pub fn parse_tape(text: &str, file: &Path) -> Result<TapeSheet, InputError> {
     // The first value out of its range waits for the rest of the sheet, so that its "did
     // you mean" names only units in which it also fits the other entries.
     let mut held: Option<(InputError, usize, f64)> = None;
+    let mut located: Vec<Option<super::InputLocation>> = vec![None; PLAUSIBLE_RANGES.len()];
     let read = read_sheet(text, file, SheetKind::Tape, |row| {
+        if let Some(l) = located.get_mut(row.index) {
+            *l = Some(row.at(1));
+        }
         let hands = super::is_hands(row.text(2));
         let Some(v) = row.number(1)? else {
             return if hands { Ok(()) } else { row.optional_unit(2) };
@@ -226,6 +230,22 @@ pub fn parse_tape(text: &str, file: &Path) -> Result<TapeSheet, InputError> {
         return Err(e);
     }
     read?;
+    let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
+    if let Some(c) = super::proportions::contradiction(&values) {
+        let info = crate::protocol::tape();
+        let at = |id: &str| {
+            let k = info.iter().position(|t| t.id == id)?;
+            located.get(k).cloned().flatten()
+        };
+        if let (Some(a), Some(b)) = (at(c.ids[0]), at(c.ids[1])) {
+            let (later, other) = if a.line >= b.line { (a, b) } else { (b, a) };
+            return Err(InputError::Contradiction {
+                at: later,
+                other_line: other.line,
+                message: c.message,
+            });
+        }
+    }
     Ok(sheet)
 }
 
@@ -368,6 +388,17 @@ mod tests {
     }
 
     #[test]
+    fn a_sheet_no_horse_has_names_both_lines() {
+        let (at, e) = fails("id,value,unit\nheart_girth,85,cm\n# calipers\nchest_width,45,cm\n");
+        assert_eq!((at.0, at.1), (4, 2), "{e}");
+        assert!(
+            e.contains("heart_girth 85.0 cm is less than twice chest_width 45.0 cm"),
+            "{e}"
+        );
+        assert!(e.ends_with("(the other row: line 2)"), "{e}");
+    }
+
+    #[test]
     fn a_sheet_written_back_holds_the_shortest_decimals() {
         let mut t = TapeSheet::new();
         t.set("body_length", Some(1.1)).unwrap();
@@ -506,15 +537,23 @@ mod tests {
         assert_eq!(csv.lines().count(), 31);
     }
 
+    /// Sheets a horse could have: every entry at one place in its plausible range (the
+    /// ranges run from a miniature to a draft alike), jittered a little, any subset taken.
+    /// Entries drawn independently would put a knee above an elbow, which parsing refuses.
     fn sheets() -> impl Strategy<Value = TapeSheet> {
-        proptest::collection::vec((any::<bool>(), 0.001f64..0.999), 30).prop_map(|v| {
-            let mut t = TapeSheet::new();
-            for ((taken, f), r) in v.into_iter().zip(PLAUSIBLE_RANGES) {
-                t.set(r.id, taken.then_some(r.min + f * (r.max - r.min)))
-                    .unwrap();
-            }
-            t
-        })
+        (
+            0.02f64..0.98,
+            proptest::collection::vec((any::<bool>(), -0.02f64..0.02), 30),
+        )
+            .prop_map(|(size, v)| {
+                let mut t = TapeSheet::new();
+                for ((taken, jitter), r) in v.into_iter().zip(PLAUSIBLE_RANGES) {
+                    let f = size + jitter;
+                    t.set(r.id, taken.then_some(r.min + f * (r.max - r.min)))
+                        .unwrap();
+                }
+                t
+            })
     }
 
     proptest! {
