@@ -52,7 +52,7 @@ fn skin(c: &mut Criterion) {
         })
     });
     // A tape morph fitted to its sheet (the draft's 30 measurements, and the bundled pony
-    // sheet's 9), its skin interpolated and mended; then the whole library morph with the
+    // sheet's 9), then its skin morphed and mended; then the whole library morph with the
     // leave-one-out report.
     let draft_tape = canter::measure::tape(&s.truth);
     let pony = canter::input::load_tape(
@@ -69,7 +69,7 @@ fn skin(c: &mut Criterion) {
             b.iter(|| {
                 let mut fit =
                     canter::morph::sheet_fit::fit_sheet(&canonical, &rbf, sheet).expect("fit");
-                canter::morph::mend_skin(&rbf, &mut fit.morph);
+                canter::morph::morph_skin(&rbf, &mut fit.morph).expect("skin");
                 fit
             })
         });

@@ -3,6 +3,7 @@
 //! landmarks, and girths as the perimeter of the skin's cross-section (the convex hull of
 //! the section, since a tape bridges hollows).
 
+use crate::geometry::TriMesh;
 use crate::model::Canonical;
 use crate::protocol;
 use glam::{DVec2, DVec3};
@@ -19,21 +20,14 @@ pub fn linear(model: &Canonical) -> Vec<Option<f64>> {
     measure(model, false)
 }
 
-/// The heights, lengths and widths of [`tape`] between landmarks at `position` (by marker
-/// id; world frame, ground at y = 0), `None` for girths: what a marker set alone measures.
-pub fn linear_at(position: &dyn Fn(&str) -> Option<DVec3>) -> Vec<Option<f64>> {
-    measure_at(position, &|_| None)
-}
-
-fn measure(model: &Canonical, girths: bool) -> Vec<Option<f64>> {
-    let pos = |id: &str| model.marker(id).map(|m| m.position);
-    measure_at(&pos, &|id| if girths { girth(model, id) } else { None })
-}
-
-fn measure_at(
+/// Every tape measurement between the landmarks at `position` (by marker id; world frame,
+/// ground at y = 0), girths on `skin` (`None` for girths without one): what [`tape`]
+/// measures, for a skin and markers not (or not yet) put together in a model.
+pub fn tape_at(
     position: &dyn Fn(&str) -> Option<DVec3>,
-    girth: &dyn Fn(&str) -> Option<f64>,
+    skin: Option<&TriMesh>,
 ) -> Vec<Option<f64>> {
+    let girth = |id: &str| girth_at(position, skin?, id);
     protocol::tape()
         .iter()
         .map(|t| {
@@ -49,21 +43,43 @@ fn measure_at(
         .collect()
 }
 
+fn measure(model: &Canonical, girths: bool) -> Vec<Option<f64>> {
+    let pos = |id: &str| model.marker(id).map(|m| m.position);
+    tape_at(&pos, Some(&model.skin.mesh).filter(|_| girths))
+}
+
 /// A girth of the protocol measured on the skin.
 pub fn girth(model: &Canonical, id: &str) -> Option<f64> {
-    if model.skin.mesh.triangles.is_empty() {
+    girth_at(
+        &|id: &str| model.marker(id).map(|m| m.position),
+        &model.skin.mesh,
+        id,
+    )
+}
+
+/// Girth `id` on `skin`, at the landmarks at `position`.
+pub fn girth_at(position: &dyn Fn(&str) -> Option<DVec3>, skin: &TriMesh, id: &str) -> Option<f64> {
+    if skin.triangles.is_empty() {
         return None;
     }
-    let (point, normal, radius) = girth_station(model, id)?;
-    section_perimeter(model, point, normal, radius)
+    let (point, normal, radius) = girth_station_at(position, id)?;
+    section_perimeter(skin, point, normal, radius)
 }
 
 /// Where girth `id` is taken on `model`: a point of the section's plane, its normal, and
 /// how far from the point the section may reach. `None` for an id that is not a girth or
 /// a model without its landmarks.
 pub fn girth_station(model: &Canonical, id: &str) -> Option<(DVec3, DVec3, f64)> {
-    let pos = |id: &str| model.marker(id).map(|m| m.position);
-    let size = model.withers_height().abs().max(0.05);
+    girth_station_at(&|id: &str| model.marker(id).map(|m| m.position), id)
+}
+
+/// [`girth_station`] with the landmarks at `position`.
+fn girth_station_at(
+    position: &dyn Fn(&str) -> Option<DVec3>,
+    id: &str,
+) -> Option<(DVec3, DVec3, f64)> {
+    let pos = position;
+    let size = pos("withers").map_or(0.05, |w| w.y.abs().max(0.05));
     let (point, normal, radius) = match id {
         "heart_girth" => (pos("xiphoid")?, DVec3::Z, 0.6 * size),
         "neck_circumference" => {
@@ -89,13 +105,7 @@ pub fn girth_station(model: &Canonical, id: &str) -> Option<(DVec3, DVec3, f64)>
 
 /// Perimeter of the convex hull of the skin's section by the plane through `point` with
 /// `normal`, keeping section points within `radius` of `point`.
-pub fn section_perimeter(
-    model: &Canonical,
-    point: DVec3,
-    normal: DVec3,
-    radius: f64,
-) -> Option<f64> {
-    let mesh = &model.skin.mesh;
+pub fn section_perimeter(mesh: &TriMesh, point: DVec3, normal: DVec3, radius: f64) -> Option<f64> {
     let n = normal.normalize_or(DVec3::Z);
     let u = n.any_orthonormal_vector();
     let v = n.cross(u);

@@ -474,14 +474,9 @@ fn tape_leave_out(
             entered[k]?;
             let mut t = base.clone();
             t[k] = None;
-            let mut mk = morph::from_tape(canonical, &t).ok()?;
+            let mk = morph::from_tape(canonical, &t).ok()?;
             if info.get(k).is_some_and(|i| i.kind == "girth") {
-                stations
-                    .measure(rbf, &mut mk)
-                    .ok()?
-                    .get(k)
-                    .copied()
-                    .flatten()
+                stations.measure(rbf, &mk).ok()?.get(k).copied().flatten()
             } else {
                 crate::measure::linear(&mk.model).get(k).copied().flatten()
             }
@@ -545,7 +540,7 @@ mod tests {
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Timings {
     /// The component morph (§3); for a tape sheet, every step of its fit
-    /// ([`crate::morph::sheet_fit`]), skin interpolations included.
+    /// ([`crate::morph::sheet_fit`]), the stations' skin interpolations included.
     pub components: f64,
     /// The skin morph (§4): zone systems factorised, solved and evaluated.
     pub skin: f64,
@@ -959,11 +954,7 @@ pub fn morph_input(
     };
     timings.components = ms(t);
     let t = std::time::Instant::now();
-    let mended = match tape {
-        None => morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?,
-        // The fit's last step interpolated the skin already.
-        Some(_) => morph::mend_skin(rbf, &mut m),
-    };
+    let mended = morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
     timings.skin = skin_setup_ms + ms(t);
     let t = std::time::Instant::now();
     let (markers, measurements) = match &tape {

@@ -142,9 +142,9 @@ fn the_stations_measure_a_girth_as_the_whole_skin_does() {
     let info = canter::protocol::tape();
     let girths: Vec<bool> = info.iter().map(|t| t.kind == "girth").collect();
     let stations = canter::morph::sheet_fit::Stations::new(canonical(), &girths);
-    let mut part = canter::morph::from_tape(canonical(), &sheet).unwrap();
+    let part = canter::morph::from_tape(canonical(), &sheet).unwrap();
     let mut whole = part.clone();
-    let at_stations = stations.measure(rbf(), &mut part).unwrap();
+    let at_stations = stations.measure(rbf(), &part).unwrap();
     canter::morph::interpolate_skin(rbf(), &mut whole).unwrap();
     let on_skin = canter::measure::tape(&whole.model);
     for (k, t) in info.iter().enumerate() {

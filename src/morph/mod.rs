@@ -159,8 +159,8 @@ pub fn morph_skin(
     Ok(mended)
 }
 
-/// [`morph_skin`] without the mend: the interpolated skin as it is, for the sheet fit's
-/// steps ([`sheet_fit`]), which re-measure it and morph again.
+/// [`morph_skin`] without the mend: the skin as the zone interpolants give it (the sheet
+/// fit's stations measure a part of it, [`sheet_fit::Stations`]).
 pub fn interpolate_skin(
     rbf: &skin::SkinRbf,
     m: &mut ComponentMorph,
@@ -168,17 +168,6 @@ pub fn interpolate_skin(
     let positions = rbf.morph(&skin::Targets::of(&m.model, &m.markers))?;
     put_skin(rbf, m, positions);
     Ok(())
-}
-
-/// The mend of [`morph_skin`] on the skin `m` already has ([`interpolate_skin`]).
-pub fn mend_skin(rbf: &skin::SkinRbf, m: &mut ComponentMorph) -> skin_relax::Mended {
-    if m.model.skin.mesh.positions.len() != rbf.canonical_skin().mesh.positions.len() {
-        return skin_relax::Mended::default();
-    }
-    let mut positions = std::mem::take(&mut m.model.skin.mesh.positions);
-    let mended = rbf.mend(&mut positions);
-    put_skin(rbf, m, positions);
-    mended
 }
 
 /// Gives `m` the skin at `positions` (the canonical's vertex order) and its marker

@@ -50,12 +50,13 @@ pub struct MovedParameter {
     pub factor: f64,
 }
 
-/// The morph fitted to a sheet, its skin interpolated and not yet mended.
+/// The component morph fitted to a sheet; its skin is [`super::morph_skin`]'s to make.
 #[derive(Clone, Debug)]
 pub struct SheetFit {
-    /// The morph, with the skin of its last step.
+    /// The component morph of the step that came closest (no skin yet).
     pub morph: ComponentMorph,
-    /// Every measurement taken on that skin, protocol order, metres.
+    /// Every measurement as that step's interpolated skin measures it at the stations
+    /// ([`Stations`]), protocol order, metres (girths: the entered ones only).
     pub remeasured: Vec<Option<f64>>,
     /// For each measurement (protocol order) the parameters it moved; empty where it was
     /// not entered or could not move anything.
@@ -138,8 +139,8 @@ pub fn fit_sheet(
     for step in 1..=MAX_STEPS {
         steps = step;
         let (sheet, factors) = lever_settings(entered, &levers, &x);
-        let mut morph = super::from_tape_scaled(canonical, &sheet, &factors)?;
-        let remeasured = stations.measure(rbf, &mut morph)?;
+        let morph = super::from_tape_scaled(canonical, &sheet, &factors)?;
+        let remeasured = stations.measure(rbf, &morph)?;
         // Log misses, entered over measured.
         let miss: Vec<Option<f64>> = (0..n)
             .map(|k| {
@@ -152,16 +153,15 @@ pub fn fit_sheet(
         let mut next = x.clone();
         // Heights, lengths and widths move each other (a thigh length moves the stifle a
         // stifle height also sets): one Gauss-Newton step on them together, with the
-        // Jacobian of the marker estimate, which the skin's marker vertices follow.
-        // The skin follows the estimate only so far (a marker riding on a muscle lags the
-        // landmark the estimate moved), so the Jacobian learns each step's response
-        // (Broyden's update).
+        // Jacobian of the component morph's markers, which the skin's marker vertices
+        // follow only so far (a vertex interpolated between anchors lags them), so it
+        // learns each step's response on the skin (Broyden's update).
         let y: Vec<f64> = placed
             .iter()
             .map(|&k| miss[k].map_or(0.0, |m| -m))
             .collect();
         if jacobian.is_none() {
-            jacobian = estimate_jacobian(canonical, entered, &levers, &x, &placed);
+            jacobian = component_jacobian(canonical, entered, &levers, &x, &placed);
         } else if let (Some(j), Some((x0, y0))) = (jacobian.as_mut(), previous.as_ref()) {
             let dx = nalgebra::DVector::from_iterator(
                 placed.len(),
@@ -222,9 +222,6 @@ pub fn fit_sheet(
     }
     let (_, mut fit) = best.ok_or(SheetFitError::Morph(MorphError::Degenerate))?;
     fit.steps = steps;
-    // The steps morphed the skin where it is measured; now all of it.
-    super::interpolate_skin(rbf, &mut fit.morph)?;
-    fit.remeasured = crate::measure::tape(&fit.morph.model);
     Ok(fit)
 }
 
@@ -281,32 +278,30 @@ impl Stations {
     }
 
     /// Interpolates `m`'s skin on the stations alone and takes the sheet's measurements
-    /// there: every height, length and width, and the entered girths.
-    /// `m`'s skin is left as the stations' part of it (the rest at the canonical's rest).
+    /// there: every height, length and width, and the girths of the stations.
     ///
     /// # Errors
     /// The skin's, for an interpolant that cannot be solved.
     pub fn measure(
         &self,
         rbf: &SkinRbf,
-        m: &mut ComponentMorph,
+        m: &ComponentMorph,
     ) -> Result<Vec<Option<f64>>, SkinError> {
         let targets = crate::morph::skin::Targets::of(&m.model, &m.markers);
         let positions = rbf.morph_only(&targets, &self.keep)?;
-        for k in &mut m.model.markers {
-            if let Some(p) = positions.get(k.vertex as usize) {
-                k.position = *p;
-            }
-        }
-        m.model.skin = crate::model::SkinMesh {
-            mesh: crate::geometry::TriMesh::new(positions, self.triangles.clone()),
-            zone: Vec::new(),
+        let at = |id: &str| {
+            let k = m.model.marker(id)?;
+            positions.get(k.vertex as usize).copied()
         };
-        let info = crate::protocol::tape();
-        let mut out = crate::measure::linear(&m.model);
-        for ((o, t), g) in out.iter_mut().zip(info).zip(&self.girths) {
+        let part = crate::geometry::TriMesh::new(positions.clone(), self.triangles.clone());
+        let mut out = crate::measure::tape_at(&at, None);
+        for ((o, t), g) in out
+            .iter_mut()
+            .zip(crate::protocol::tape())
+            .zip(&self.girths)
+        {
             if *g {
-                *o = crate::measure::girth(&m.model, &t.id);
+                *o = crate::measure::girth_at(&at, &part, &t.id);
             }
         }
         Ok(out)
@@ -369,7 +364,7 @@ fn moved_parameters(levers: &[Option<Lever>], x: &[f64]) -> Vec<Vec<MovedParamet
 
 /// The heights, lengths and widths the component morph's markers measure for log
 /// factors `x` (no skin: milliseconds).
-fn estimated(
+fn component_measures(
     canonical: &Canonical,
     entered: &[Option<f64>],
     levers: &[Option<Lever>],
@@ -382,7 +377,7 @@ fn estimated(
 
 /// d ln(measure i) / d x_j over `rows` (both ways), by finite differences of the
 /// component morph, whose markers the skin's marker vertices follow.
-fn estimate_jacobian(
+fn component_jacobian(
     canonical: &Canonical,
     entered: &[Option<f64>],
     levers: &[Option<Lever>],
@@ -401,13 +396,13 @@ fn estimate_jacobian(
             .filter(|v| *v > 0.0)
             .map(f64::ln)
     };
-    let at = estimated(canonical, entered, levers, x)?;
+    let at = component_measures(canonical, entered, levers, x)?;
     let columns: Vec<Option<Vec<Option<f64>>>> = rows
         .par_iter()
         .map(|&k| {
             let mut y = x.to_vec();
             y[k] += H;
-            estimated(canonical, entered, levers, &y)
+            component_measures(canonical, entered, levers, &y)
         })
         .collect();
     let mut j = nalgebra::DMatrix::zeros(rows.len(), rows.len());
@@ -423,8 +418,7 @@ fn estimate_jacobian(
 }
 
 /// The Levenberg-Marquardt step of `j` toward `r`: (JᵀJ + λ diag(JᵀJ) + μ I) d = Jᵀ r.
-/// A lever its measurement does not respond to (the estimate does not place it) keeps
-/// its value.
+/// A lever no measurement responds to keeps its value.
 fn damped_step(j: &nalgebra::DMatrix<f64>, r: &[f64]) -> Vec<f64> {
     const LAMBDA: f64 = 0.05;
     const MU: f64 = 1e-6;
