@@ -58,7 +58,8 @@ pub struct MeasurementFit {
     /// Why it is flagged.
     pub reason: Option<String>,
     /// The parameters of the morph it moved to be met on the skin
-    /// ([`crate::morph::sheet_fit`]), each with its factor.
+    /// ([`crate::morph::sheet_fit`]), each with its factor; empty for a measurement the fit
+    /// has no lever for (it keeps what the others imply).
     #[serde(default)]
     pub moved: Vec<crate::morph::sheet_fit::MovedParameter>,
 }
@@ -896,7 +897,9 @@ impl MorphReport {
                     r.predicted_m
                         .map(|v| format!("{:.1}", cm(v)))
                         .unwrap_or_else(|| "-".into()),
-                    if moved.is_empty() {
+                    if r.moved.is_empty() {
+                        "not fitted: no lever".to_string()
+                    } else if moved.is_empty() {
                         "-".to_string()
                     } else {
                         moved.join(", ")

@@ -59,7 +59,8 @@ pub struct SheetFit {
     /// ([`Stations`]), protocol order, metres (girths: the entered ones only).
     pub remeasured: Vec<Option<f64>>,
     /// For each measurement (protocol order) the parameters it moved; empty where it was
-    /// not entered or could not move anything.
+    /// not entered or has no lever (a girth without a rule, a length the estimate places
+    /// no landmark by): not fitted.
     pub moved: Vec<Vec<MovedParameter>>,
     /// How many morphs were run.
     pub steps: usize,
@@ -98,7 +99,7 @@ pub fn fit_sheet(
             .and_then(|k| entered.get(k).copied().flatten())
             .is_some()
     };
-    let levers: Vec<Option<Lever>> = info
+    let mut levers: Vec<Option<Lever>> = info
         .iter()
         .enumerate()
         .map(|(k, t)| {
@@ -124,16 +125,31 @@ pub fn fit_sheet(
         .map(|l| matches!(l, Some(Lever::Rules(_))))
         .collect();
     let stations = Stations::new(canonical, &girths);
-    let placed: Vec<usize> = (0..n)
+    let mut placed: Vec<usize> = (0..n)
         .filter(|&k| matches!(levers[k], Some(Lever::Placement)))
         .collect();
+    let mut jacobian = component_jacobian(canonical, entered, &levers, &vec![0.0; n], &placed);
+    // A measurement the estimate places no landmark by (a croup, back or shoulder length)
+    // moves nothing; as a row of the least squares it would pull the levers that do (a
+    // croup length shortening the body), so it is left as the others imply, unfitted.
+    if let Some(j) = jacobian.take() {
+        let live: Vec<usize> = (0..placed.len())
+            .filter(|&c| j.column(c).amax() > 1e-3)
+            .collect();
+        for (c, &k) in placed.iter().enumerate() {
+            if !live.contains(&c) {
+                levers[k] = None;
+            }
+        }
+        placed = live.iter().map(|&c| placed[c]).collect();
+        jacobian = (!live.is_empty()).then(|| j.select_rows(&live).select_columns(&live));
+    }
     // Log factor of each lever; for a girth's rules, the last step's (log factor, log
     // measured) for the secant.
     let mut x = vec![0.0f64; n];
     let mut last: Vec<Option<(f64, f64)>> = vec![None; n];
     let mut best: Option<(f64, SheetFit)> = None;
     let limit = MAX_FACTOR.ln();
-    let mut jacobian: Option<nalgebra::DMatrix<f64>> = None;
     let mut previous: Option<(Vec<f64>, Vec<f64>)> = None;
     let (mut steps, mut stalled) = (0, 0);
     for step in 1..=MAX_STEPS {
@@ -160,9 +176,7 @@ pub fn fit_sheet(
             .iter()
             .map(|&k| miss[k].map_or(0.0, |m| -m))
             .collect();
-        if jacobian.is_none() {
-            jacobian = component_jacobian(canonical, entered, &levers, &x, &placed);
-        } else if let (Some(j), Some((x0, y0))) = (jacobian.as_mut(), previous.as_ref()) {
+        if let (Some(j), Some((x0, y0))) = (jacobian.as_mut(), previous.as_ref()) {
             let dx = nalgebra::DVector::from_iterator(
                 placed.len(),
                 placed.iter().zip(x0).map(|(&k, a)| x[k] - a),
