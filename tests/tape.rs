@@ -209,3 +209,21 @@ fn a_sheet_no_horse_has_is_refused_and_the_last_good_morph_kept() {
     assert!(e.contains("(the other row: line 3)"), "{e}");
     assert_eq!(std::fs::read(dir.join("m/report.json")).unwrap(), before);
 }
+
+#[test]
+fn the_reference_riding_horses_sheet_with_its_croup_length_is_met() {
+    // horse-anatomy.md §2.6 (b), a sheet from a breed's numbers, not from canter's model:
+    // its croup (52 cm of 165) is shorter than the canonical's proportion. The estimate
+    // placed no landmark by the croup length, so the fit shortened the body 6 % to meet
+    // it and still missed it by 10 %.
+    let text = "id,value,unit\nwithers_height,163,cm\ncroup_height,164,cm\nbody_length,165,cm\n\
+                heart_girth,192,cm\nfore_cannon_circumference,20.5,cm\nchest_width,42,cm\n\
+                hip_width,54,cm\nhead_length,60,cm\nneck_length,85,cm\ncroup_length,52,cm\n\
+                head_width,20.4,cm\n";
+    let sheet = canter::input::parse_tape(text, "riding.csv".as_ref()).expect("sheet");
+    let r = morph(sheet.iter().map(|(_, v)| v).collect());
+    assert_eq!(r.measurements.len(), 11);
+    assert_met(&r, 0.5, 0.5, "reference riding horse");
+    assert!(r.flagged.is_empty(), "{:?}", r.flagged);
+    assert_eq!(r.skin_quality.torn_edges, 0);
+}

@@ -105,6 +105,31 @@ pub fn estimate_markers(canonical: &Canonical, tape: &Tape) -> Option<Vec<DVec3>
             p.z = mid + (p.z - mid) * k;
         }
     }
+    // 3b. Lengths between landmarks no height or width places along the body: each moves
+    // one landmark forward or back, its height and width kept. The croup length moves each
+    // tuber coxae (the point of buttock stays, body length holds it), the shoulder length
+    // the withers from the point of shoulder, the back length the tuber sacrale from the
+    // withers, in that order.
+    let along = |m: &mut [DVec3], id: &str, moving: &str, fixed: &str| {
+        let (Some(len), Some(a), Some(b)) = (t(id), idx(moving), idx(fixed)) else {
+            return;
+        };
+        let d = m[a] - m[b];
+        let across = len * len - d.x * d.x - d.y * d.y;
+        if across > 0.0 {
+            m[a].z = m[b].z + across.sqrt() * d.z.signum();
+        }
+    };
+    for side in ["l_", "r_"] {
+        along(
+            &mut m,
+            "croup_length",
+            &format!("{side}tuber_coxae"),
+            &format!("{side}tuber_ischii"),
+        );
+    }
+    along(&mut m, "shoulder_length", "withers", "l_point_of_shoulder");
+    along(&mut m, "back_length", "tuber_sacrale", "withers");
     // 4. Head and neck.
     if let (Some(hl), Some(poll)) = (t("head_length"), get(&m, "poll")) {
         let k = hl / poll.distance(get(&m, "muzzle")?).max(1e-6);
