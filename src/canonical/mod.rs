@@ -114,7 +114,7 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
 
     let params = &spec.creature.skin;
     let shapes: Vec<_> = muscles.iter().map(|m| m.shape(&world)).collect();
-    let mesh = skin_surface(&r, &shapes, params, params.cell, progress);
+    let mesh = skin_surface(&r, &shapes, params, params.cell, progress)?;
 
     progress(Stage::Features, 0.0);
     let skin_bvh = crate::geometry::Bvh::new(&mesh);
@@ -166,15 +166,15 @@ pub fn skin_surface(
     params: &crate::spec::SkinParams,
     cell: f64,
     progress: &(dyn Fn(Stage, f64) + Sync),
-) -> TriMesh {
-    let field = skin::field(r, shapes, params);
+) -> Result<TriMesh, SpecError> {
+    let field = skin::field(r, shapes, params, cell)?;
     let mut mesh =
         crate::geometry::implicit::polygonize(&field, cell, &|f| progress(Stage::Skin, f));
     mesh.keep_largest_component();
     progress(Stage::Relax, 0.0);
     crate::geometry::implicit::relax(&mut mesh, &field, params.relax_passes, cell);
     progress(Stage::Relax, 1.0);
-    mesh
+    Ok(mesh)
 }
 
 fn segments(r: &Resolved) -> Vec<Segment> {

@@ -4,7 +4,7 @@
 use crate::geometry::implicit::{Primitive, SkinField};
 use crate::geometry::shapes::{Section, section_frames};
 use crate::model::MuscleShape;
-use crate::spec::{Resolved, SkinParams};
+use crate::spec::{Resolved, SkinParams, SpecError};
 use glam::DVec3;
 
 fn tube_pieces(
@@ -111,8 +111,29 @@ pub fn primitives(
     (prims, groups, blends)
 }
 
-/// The skin field, clipped at the ground y = 0.
-pub fn field(r: &Resolved, muscles: &[MuscleShape], p: &SkinParams) -> SkinField {
+/// Most grid points the polygonizer may sample (8 bytes each, plus the mesh): about
+/// 40 times the bundled horse's, so a finer `cell` works, one that would exhaust memory not.
+pub const MAX_GRID_POINTS: f64 = 40e6;
+
+/// Most blocks of the field's spatial index (components spread over tens of metres).
+pub const MAX_BLOCKS: f64 = 4e6;
+
+/// The skin field, clipped at the ground y = 0, once its footprint at `cell` is known to
+/// fit the budget.
+pub fn field(
+    r: &Resolved,
+    muscles: &[MuscleShape],
+    p: &SkinParams,
+    cell: f64,
+) -> Result<SkinField, SpecError> {
     let (prims, groups, blends) = primitives(r, muscles, p);
-    SkinField::new(prims, groups, blends, 0.0)
+    let (blocks, grid) = crate::geometry::implicit::footprint(&prims, &blends, cell);
+    if !(blocks <= MAX_BLOCKS && grid <= MAX_GRID_POINTS) {
+        return Err(SpecError::TooLarge {
+            message: format!(
+                "the skin would need {grid:.3e} grid points at cell = {cell} m (at most {MAX_GRID_POINTS:.0e}) and {blocks:.3e} index blocks (at most {MAX_BLOCKS:.0e}): raise `cell` in creature.toml, or bring the components closer together"
+            ),
+        });
+    }
+    Ok(SkinField::new(prims, groups, blends, 0.0))
 }

@@ -166,6 +166,39 @@ pub struct SkinField {
     cells: Vec<Vec<u32>>,
 }
 
+/// Side of the blocks of the field's spatial index, metres.
+const BLOCK: f64 = 0.05;
+
+/// The primitives' bounds padded by the blend cutoff, and the cutoff.
+fn padded_bounds(primitives: &[Primitive], group_blend: &[f64]) -> (DVec3, DVec3, f64) {
+    let blend = group_blend.iter().copied().fold(1e-4, f64::max);
+    let cutoff = 8.0 * blend.max(1e-4);
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for p in primitives {
+        let (a, b) = p.bounds();
+        lo = lo.min(a);
+        hi = hi.max(b);
+    }
+    if primitives.is_empty() {
+        lo = DVec3::ZERO;
+        hi = DVec3::ONE;
+    }
+    (lo - DVec3::splat(cutoff), hi + DVec3::splat(cutoff), cutoff)
+}
+
+/// What a field of `primitives` and a polygonizer at cell `h` would allocate, counted
+/// without allocating: (blocks of the field's index, grid points of the polygonizer). A
+/// build checks both against its budget before it starts.
+pub fn footprint(primitives: &[Primitive], group_blend: &[f64], h: f64) -> (f64, f64) {
+    let (lo, hi, _) = padded_bounds(primitives, group_blend);
+    let count = |step: f64| {
+        let e = (hi - lo) / step;
+        (e.x.ceil() + 2.0) * (e.y.ceil() + 2.0) * (e.z.ceil() + 2.0)
+    };
+    let blocks = count(BLOCK);
+    (blocks, if h > 0.0 { count(h) } else { f64::INFINITY })
+}
+
 impl SkinField {
     /// Prepares the field and its spatial index (blocks of `block` metres listing the
     /// primitives that can matter there). `groups[i]` is the component primitive `i`
@@ -177,21 +210,8 @@ impl SkinField {
         group_blend: Vec<f64>,
         ground: f64,
     ) -> Self {
-        let blend = group_blend.iter().copied().fold(1e-4, f64::max);
-        let cutoff = 8.0 * blend.max(1e-4);
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for p in &primitives {
-            let (a, b) = p.bounds();
-            lo = lo.min(a);
-            hi = hi.max(b);
-        }
-        if primitives.is_empty() {
-            lo = DVec3::ZERO;
-            hi = DVec3::ONE;
-        }
-        lo -= DVec3::splat(cutoff);
-        hi += DVec3::splat(cutoff);
-        let block = 0.05;
+        let (lo, hi, cutoff) = padded_bounds(&primitives, &group_blend);
+        let block = BLOCK;
         let ext = (hi - lo) / block;
         let dims = [
             ext.x.ceil() as usize + 1,

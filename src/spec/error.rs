@@ -89,6 +89,12 @@ pub enum SpecError {
         /// Protocol ids without a marker.
         missing: Vec<String>,
     },
+    /// A spec whose build would exceed the memory budget (too fine a grid, parts far apart).
+    #[error("{message}")]
+    TooLarge {
+        /// What would be needed, the budget, and what to change.
+        message: String,
+    },
     /// A value that parses but cannot be used (zero length, negative radius, ...).
     #[error("{at}: {message}")]
     Invalid {

@@ -7,6 +7,7 @@
 //! expands chains, series and mirroring into a flat, checked list of parts.
 
 mod error;
+mod ranges;
 mod resolve;
 
 pub use error::{SpecError, SpecLocation};
@@ -482,6 +483,9 @@ impl Spec {
                 .map(|(_, t)| t.as_str())
                 .unwrap_or("")
         };
+        for f in FILES {
+            ranges::check(dir, f, text(f))?;
+        }
         Ok(Spec {
             dir: dir.to_path_buf(),
             creature: de(dir, FILES[0], text(FILES[0]))?,

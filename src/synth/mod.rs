@@ -264,9 +264,24 @@ pub fn synth_posed(
                 .into(),
         );
     }
-    Ok(synth_with(canonical, o, &|truth, prop| {
-        posed::posed_truth(&truth, skin.resolved, skin.params, prop, posture, skin.cell)
-    }))
+    // A skin over the build budget (a spec's `cell` too fine) leaves the truth unposed
+    // and is returned as the error.
+    let failed = std::cell::RefCell::new(None);
+    let made = synth_with(canonical, o, &|truth, prop| match posed::posed_truth(
+        &truth,
+        skin.resolved,
+        skin.params,
+        prop,
+        posture,
+        skin.cell,
+    ) {
+        Ok(posed) => posed,
+        Err(e) => {
+            *failed.borrow_mut() = Some(e.to_string());
+            truth
+        }
+    });
+    failed.into_inner().map_or(Ok(made), Err)
 }
 
 /// [`synth`] with the warped truth passed through `finish` (a posture) before the

@@ -91,7 +91,7 @@ pub fn posed_truth(
     prop: &Proportions,
     posture: &Posture,
     cell: f64,
-) -> Canonical {
+) -> Result<Canonical, crate::spec::SpecError> {
     let size = prop.size.max(1e-6);
     let params = scaled(
         &SkinParams {
@@ -109,7 +109,8 @@ pub fn posed_truth(
     let world = pose.world(truth);
     let shapes = truth.muscle_shapes(&world);
     let resolved = posed_resolved(r, truth, prop, &world);
-    let mesh = crate::canonical::skin_surface(&resolved, &shapes, &params, params.cell, &|_, _| {});
+    let mesh =
+        crate::canonical::skin_surface(&resolved, &shapes, &params, params.cell, &|_, _| {})?;
     let bvh = Bvh::new(&mesh);
 
     // Markers are placed on the new skin below.
@@ -152,5 +153,5 @@ pub fn posed_truth(
             .reattached(m.position, &world, &shapes, &truth.tissues);
     }
     out.skin = SkinMesh { mesh, zone };
-    out
+    Ok(out)
 }
