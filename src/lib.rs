@@ -15,6 +15,8 @@
 )]
 
 pub mod anim;
+pub mod bounded;
+pub mod bundled;
 pub mod canonical;
 pub mod capture;
 pub mod cli;

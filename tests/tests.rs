@@ -4,6 +4,7 @@
 mod util;
 
 mod animate;
+mod bad_input;
 mod blender;
 mod canonical;
 mod capture;

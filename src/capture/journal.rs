@@ -131,7 +131,7 @@ impl Journal {
             source,
         };
         std::fs::create_dir_all(dir).map_err(io)?;
-        let text = match std::fs::read_to_string(&path) {
+        let text = match crate::bounded::read_text(&path, crate::bounded::JOURNAL) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
             Err(e) => return Err(io(e)),

@@ -62,7 +62,7 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let (model, rest) = if args.no_normalise {
         (model, None)
     } else {
-        let canonical = paths::load_model(&paths::canonical_model(args.canonical.as_deref()))?;
+        let canonical = paths::canonical_model(args.canonical.as_deref()).load_model()?;
         let (m, change) =
             crate::export::gltf::normalised(&model, &canonical).with_context(cannot)?;
         (m, Some(change))

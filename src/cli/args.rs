@@ -61,7 +61,8 @@ pub struct DemoArgs {
     /// Directory for the renders and files the demo writes.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
-    /// The canonical model to use (default: canonical/horse.glb).
+    /// The canonical model to use (default: canonical/horse.glb here, else the
+    /// built-in horse).
     #[arg(long)]
     pub model: Option<PathBuf>,
 }
@@ -80,7 +81,8 @@ pub enum CanonicalCommand {
 /// `canter canonical markers`.
 #[derive(Args, Debug)]
 pub struct MarkersArgs {
-    /// The model (default: canonical/horse.glb).
+    /// The model (default: canonical/horse.glb here, else the
+    /// built-in horse).
     pub model: Option<PathBuf>,
     /// The CSV to write (`id,x,y,z,unit`); standard output when absent.
     #[arg(long)]
@@ -93,7 +95,7 @@ pub struct MarkersArgs {
 /// `canter canonical build`.
 #[derive(Args, Debug)]
 pub struct BuildArgs {
-    /// Spec directory (default: canonical/horse).
+    /// Spec directory (default: canonical/horse here, else the built-in spec).
     #[arg(long)]
     pub spec: Option<PathBuf>,
     /// Output GLB (default: canonical/horse.glb).
@@ -110,7 +112,8 @@ pub struct BuildArgs {
 /// `canter canonical info`.
 #[derive(Args, Debug)]
 pub struct InfoArgs {
-    /// The model (default: canonical/horse.glb).
+    /// The model (default: canonical/horse.glb here, else the
+    /// built-in horse).
     pub model: Option<PathBuf>,
     /// Print JSON.
     #[arg(long)]

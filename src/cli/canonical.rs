@@ -18,8 +18,7 @@ pub fn run(cmd: CanonicalCommand, out: &mut dyn Write) -> anyhow::Result<()> {
 
 fn markers(a: &MarkersArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let unit: crate::input::Unit = a.unit.parse().context("--unit")?;
-    let path = paths::canonical_model(a.model.as_deref());
-    let model = paths::load_model(&path)?;
+    let model = paths::canonical_model(a.model.as_deref()).load_model()?;
     let mut set = crate::input::MarkerSet::new();
     for m in &model.markers {
         set.set(&m.id, Some(m.position))?;
@@ -41,16 +40,13 @@ fn markers(a: &MarkersArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 }
 
 fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let spec_dir = a
-        .spec
-        .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse"));
+    let spec_source = paths::canonical_spec(a.spec.as_deref());
     let target = a
         .out
         .clone()
-        .unwrap_or_else(|| paths::bundled("canonical/horse.glb"));
+        .unwrap_or_else(|| std::path::PathBuf::from("canonical/horse.glb"));
     let started = std::time::Instant::now();
-    let spec = crate::spec::Spec::load(&spec_dir)?;
+    let spec = spec_source.load_spec()?;
     let bar = if a.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -78,7 +74,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     .with_context(|| {
         format!(
             "cannot build the canonical model from {}",
-            spec_dir.display()
+            spec_source.describe()
         )
     })?;
     bar.finish_and_clear();
@@ -103,8 +99,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 }
 
 fn info(a: &InfoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let path = paths::canonical_model(a.model.as_deref());
-    let model = paths::load_model(&path)?;
+    let model = paths::canonical_model(a.model.as_deref()).load_model()?;
     let info = model.info();
     if a.json {
         serde_json::to_writer_pretty(&mut *out, &info)?;

@@ -69,7 +69,8 @@ pub struct CaptureArgs {
     /// The tape protocol: each measurement typed with its unit (`102 cm`, `40.5 in`).
     #[arg(long)]
     pub tape: bool,
-    /// The canonical model (default: canonical/horse.glb).
+    /// The canonical model (default: canonical/horse.glb here, else the
+    /// built-in horse).
     #[arg(long)]
     pub canonical: Option<PathBuf>,
 }
@@ -154,7 +155,7 @@ impl SourceSpec {
 /// The capture loop's state.
 struct App {
     dir: PathBuf,
-    canonical_path: PathBuf,
+    canonical_path: Option<PathBuf>,
     canonical: Arc<Canonical>,
     session: Session,
     journal: Journal,
@@ -198,8 +199,8 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             "canter capture is an interactive screen and needs a terminal; for files use `canter morph`"
         );
     }
-    let canonical_path = paths::canonical_model(a.canonical.as_deref());
-    let canonical = Arc::new(paths::load_model(&canonical_path)?);
+    let canonical_path = a.canonical.clone();
+    let canonical = Arc::new(paths::canonical_model(canonical_path.as_deref()).load_model()?);
     let (mut journal, entries) = Journal::open(&a.session)?;
     let journaled = entries.iter().find_map(|e| match e {
         Entry::Start { source, .. } => serde_json::from_str::<SourceSpec>(source).ok(),
@@ -358,7 +359,7 @@ impl App {
                 Some(source::emulated(targets, *scale, dir, log))
             }
             SourceSpec::Replay { log: file, speed } => {
-                let text = std::fs::read_to_string(file)
+                let text = crate::bounded::read_text(file, crate::bounded::SESSION_LOG)
                     .with_context(|| format!("cannot read {}", file.display()))?;
                 let log = crate::digitizer::session_log::SessionLog::parse(&text)
                     .with_context(|| format!("{} is not a session log", file.display()))?;
@@ -834,8 +835,9 @@ impl App {
         let (dir, session) = (self.dir.clone(), self.session.clone());
         let canonical = self.canonical_path.clone();
         std::thread::spawn(move || {
-            let _ =
-                tx.send(write_outputs(&dir, &session, &canonical).map_err(|e| format!("{e:#}")));
+            let _ = tx.send(
+                write_outputs(&dir, &session, canonical.as_deref()).map_err(|e| format!("{e:#}")),
+            );
         });
         self.writing = Some(rx);
         Ok(())
@@ -1016,7 +1018,7 @@ impl App {
 fn write_outputs(
     dir: &std::path::Path,
     session: &Session,
-    canonical: &std::path::Path,
+    canonical: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     let mut input = match session.mode {
         Mode::Markers => {
@@ -1038,7 +1040,7 @@ fn write_outputs(
             super::morph::MorphArgs::new(None, Some(f), dir.to_path_buf())
         }
     };
-    input.canonical = Some(canonical.to_path_buf());
+    input.canonical = canonical.map(std::path::Path::to_path_buf);
     let mut sink = Vec::new();
     super::morph::run_morph(&input, &mut sink)?;
     let model = paths::load_model(&dir.join("morphed.glb"))?;

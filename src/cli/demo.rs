@@ -53,12 +53,12 @@ pub const RENDERS: &[(&str, View, &[Layer], &str)] = &[
 /// Runs the demo.
 pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
-    let path = paths::canonical_model(a.model.as_deref());
-    let model = paths::load_model(&path)?;
+    let source = paths::canonical_model(a.model.as_deref());
+    let model = source.load_model()?;
     writeln!(
         out,
         "loaded {} in {:.0} ms",
-        path.display(),
+        source.describe(),
         started.elapsed().as_secs_f64() * 1e3
     )?;
     super::canonical::print_info(&model.info(), out)?;
@@ -74,10 +74,14 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         paths::write_atomic(&file, &png)?;
         writeln!(out, "wrote {}", file.display())?;
     }
-    let log_path = paths::bundled("protocols/sessions/draft-1to9.log");
-    let text = std::fs::read_to_string(&log_path)
-        .with_context(|| format!("cannot read {}", log_path.display()))?;
-    let log = crate::digitizer::session_log::SessionLog::parse(&text)
+    // The bundled examples are written out first, so every input of the demo is a file the
+    // user can open and run again.
+    let inputs = a.out.join("inputs");
+    let log_path = inputs.join("draft-1to9.log");
+    let tape_path = inputs.join("pony-tape.csv");
+    paths::write_atomic(&log_path, crate::bundled::DRAFT_SESSION.as_bytes())?;
+    paths::write_atomic(&tape_path, crate::bundled::PONY_TAPE.as_bytes())?;
+    let log = crate::digitizer::session_log::SessionLog::parse(crate::bundled::DRAFT_SESSION)
         .with_context(|| format!("cannot parse {}", log_path.display()))?;
     let replay = crate::digitizer::session_log::replay(log, "draft-1to9.log")
         .with_context(|| format!("cannot replay {}", log_path.display()))?;
@@ -97,14 +101,10 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     // markers, and a pony's tape sheet.
     for (name, markers, tape) in [
         ("scale-model", Some(points_file.clone()), None),
-        (
-            "pony-tape",
-            None,
-            Some(paths::bundled("protocols/examples/pony-tape.csv")),
-        ),
+        ("pony-tape", None, Some(tape_path.clone())),
     ] {
         let mut args = super::morph::MorphArgs::new(markers, tape, a.out.join(name));
-        args.canonical = Some(path.clone());
+        args.canonical = a.model.clone();
         super::morph::run_morph(&args, out)?;
         // The report's text form: the table's head (all of it is in report.txt).
         let text = std::fs::read_to_string(a.out.join(name).join("report.txt"))?;
@@ -153,7 +153,7 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         fps: 30.0,
         out: pony.join("walk.glb"),
         render: Some(pony.join("walk.png")),
-        canonical: Some(path.clone()),
+        canonical: a.model.clone(),
         no_normalise: false,
         json: false,
     };

@@ -356,8 +356,8 @@ pub fn run_probe(args: &ProbeArgs, out: &mut dyn Write) -> Result<()> {
 }
 
 fn read_targets(path: &Path) -> Result<Vec<Target>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = crate::bounded::read_text(path, crate::bounded::POINTS)
+        .with_context(|| format!("reading {}", path.display()))?;
     emulator::parse_targets(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
@@ -516,7 +516,8 @@ pub fn run_ascii(args: &AsciiArgs, out: &mut dyn Write) -> Result<()> {
 /// `canter replay LOG`.
 pub fn run_replay(args: &ReplayArgs, out: &mut dyn Write) -> Result<()> {
     let name = args.log.display().to_string();
-    let text = std::fs::read_to_string(&args.log).with_context(|| format!("reading {name}"))?;
+    let text = crate::bounded::read_text(&args.log, crate::bounded::SESSION_LOG)
+        .with_context(|| format!("reading {name}"))?;
     let log = SessionLog::parse(&text).with_context(|| format!("parsing {name}"))?;
     let replay = session_log::replay(log, &name).with_context(|| format!("replaying {name}"))?;
     if args.json {

@@ -21,7 +21,8 @@ pub struct MorphArgs {
     /// Tape sheet CSV (`id,value,unit`).
     #[arg(long)]
     pub tape: Option<PathBuf>,
-    /// The canonical model (default: canonical/horse.glb).
+    /// The canonical model (default: canonical/horse.glb here, else the
+    /// built-in horse).
     #[arg(long)]
     pub canonical: Option<PathBuf>,
     /// Directory for morphed.glb and report.json.
@@ -106,7 +107,8 @@ pub struct SynthArgs {
     /// Model scale: 1 for a live animal, 0.111 for a 1:9 scale model.
     #[arg(long, default_value_t = 1.0)]
     pub scale: f64,
-    /// The canonical model (default: canonical/horse.glb).
+    /// The canonical model (default: canonical/horse.glb here, else the
+    /// built-in horse).
     #[arg(long)]
     pub canonical: Option<PathBuf>,
     /// Directory for markers.csv, tape.csv and truth.glb.
@@ -164,8 +166,7 @@ pub fn morph_and_report(
 /// Runs `canter morph`.
 pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
-    let canonical_path = paths::canonical_model(a.canonical.as_deref());
-    let canonical = paths::load_model(&canonical_path)?;
+    let canonical = paths::canonical_model(a.canonical.as_deref()).load_model()?;
     let t = std::time::Instant::now();
     let rbf = SkinRbf::new(&canonical, a.skin_options(&canonical)?)
         .context("cannot build the skin interpolants")?;
@@ -230,7 +231,8 @@ pub struct ReportArgs {
 /// Runs `canter report DIR`.
 pub fn run_report(a: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let file = a.dir.join("report.json");
-    let bytes = std::fs::read(&file).with_context(|| format!("cannot read {}", file.display()))?;
+    let bytes = crate::bounded::read(&file, crate::bounded::REPORT)
+        .with_context(|| format!("cannot read {}", file.display()))?;
     let r: MorphReport = serde_json::from_slice(&bytes)
         .with_context(|| format!("{} is not a canter morph report", file.display()))?;
     if a.json {
@@ -258,8 +260,7 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "--noise-mm must be zero or more, got {}",
         a.noise_mm
     );
-    let canonical_path = paths::canonical_model(a.canonical.as_deref());
-    let canonical = paths::load_model(&canonical_path)?;
+    let canonical = paths::canonical_model(a.canonical.as_deref()).load_model()?;
     let options = crate::synth::SynthOptions {
         preset,
         seed: a.seed,
@@ -280,16 +281,13 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let s = match &posture {
         None => crate::synth::synth(&canonical, &options),
         Some(posture) => {
-            let dir = a
-                .spec
-                .clone()
-                .unwrap_or_else(|| paths::bundled("canonical/horse"));
-            let spec = crate::spec::Spec::load(&dir)?;
+            let spec_source = paths::canonical_spec(a.spec.as_deref());
+            let spec = spec_source.load_spec()?;
             let resolved = spec.resolve()?;
             let source = crate::synth::SkinSource::new(&resolved, &spec.creature.skin);
             crate::synth::synth_posed(&canonical, source, &options, posture)
                 .map_err(anyhow::Error::msg)
-                .with_context(|| format!("--spec {}", dir.display()))?
+                .with_context(|| format!("spec {}", spec_source.describe()))?
         }
     };
     std::fs::create_dir_all(&a.out)

@@ -1,22 +1,62 @@
-//! Default locations of the bundled canonical horse, and writing files safely.
+//! Where the canonical horse and its spec come from, and writing files safely.
 
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 
-/// `rel` under the current directory if it exists there, else under the source tree the
-/// binary was built from (so `cargo run` works from any directory of a checkout).
-pub fn bundled(rel: &str) -> PathBuf {
-    let here = PathBuf::from(rel);
-    if here.exists() {
-        return here;
-    }
-    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
-    if built.exists() { built } else { here }
+/// Where a command's canonical model (or spec) comes from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// A file (or spec directory) on disk: given, or canonical/horse.glb in the current
+    /// directory (a checkout, where it may be newer than the binary).
+    File(PathBuf),
+    /// The one built into the binary ([`crate::bundled`]).
+    BuiltIn,
 }
 
-/// The canonical model to load: `given`, else the bundled canonical/horse.glb.
-pub fn canonical_model(given: Option<&Path>) -> PathBuf {
-    given.map_or_else(|| bundled("canonical/horse.glb"), Path::to_path_buf)
+impl Source {
+    /// How to name it to the user.
+    pub fn describe(&self) -> String {
+        match self {
+            Source::File(p) => p.display().to_string(),
+            Source::BuiltIn => "the built-in horse".into(),
+        }
+    }
+
+    /// The model, loaded.
+    pub fn load_model(&self) -> anyhow::Result<crate::model::Canonical> {
+        match self {
+            Source::File(p) => load_model(p),
+            Source::BuiltIn => {
+                crate::bundled::canonical().context("cannot load the built-in canonical horse")
+            }
+        }
+    }
+
+    /// The spec, loaded.
+    pub fn load_spec(&self) -> anyhow::Result<crate::spec::Spec> {
+        Ok(match self {
+            Source::File(p) => crate::spec::Spec::load(p)?,
+            Source::BuiltIn => crate::bundled::spec()?,
+        })
+    }
+}
+
+fn here_or_built_in(given: Option<&Path>, rel: &str) -> Source {
+    match given {
+        Some(p) => Source::File(p.to_path_buf()),
+        None if Path::new(rel).exists() => Source::File(PathBuf::from(rel)),
+        None => Source::BuiltIn,
+    }
+}
+
+/// The canonical model to load: `given`, else canonical/horse.glb here, else the built-in.
+pub fn canonical_model(given: Option<&Path>) -> Source {
+    here_or_built_in(given, "canonical/horse.glb")
+}
+
+/// The spec to load: `given`, else canonical/horse/ here, else the built-in.
+pub fn canonical_spec(given: Option<&Path>) -> Source {
+    here_or_built_in(given, "canonical/horse")
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename,
@@ -41,6 +81,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 
 /// Reads a canter model file.
 pub fn load_model(path: &Path) -> anyhow::Result<crate::model::Canonical> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = crate::bounded::read(path, crate::bounded::MODEL)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     crate::glb::read(&bytes).with_context(|| format!("cannot load {}", path.display()))
 }

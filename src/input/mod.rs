@@ -525,10 +525,11 @@ fn edit_distance(a: &str, b: &str) -> usize {
 /// Reads a sheet's text, naming the file (and the line of the first invalid byte when it is
 /// not UTF-8).
 fn read_text(path: &Path) -> Result<String, InputError> {
-    let bytes = std::fs::read(path).map_err(|source| InputError::Read {
-        file: path.to_path_buf(),
-        source,
-    })?;
+    let bytes =
+        crate::bounded::read(path, crate::bounded::SHEET).map_err(|source| InputError::Read {
+            file: path.to_path_buf(),
+            source,
+        })?;
     String::from_utf8(bytes).map_err(|e| {
         let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
         let line = 1 + good.iter().filter(|b| **b == b'\n').count();

@@ -467,7 +467,7 @@ impl Spec {
         let mut sources = Vec::new();
         for f in FILES {
             let file = dir.join(f);
-            let text = std::fs::read_to_string(&file)
+            let text = crate::bounded::read_text(&file, crate::bounded::SPEC_FILE)
                 .map_err(|source| SpecError::Read { file, source })?;
             sources.push((f.to_string(), text));
         }

@@ -1,0 +1,279 @@
+//! The bad-input table: inputs a careless or hostile user gives the release binary, each run
+//! with a time limit. Every case must end in its expected outcome: a clear error that names
+//! where and what (short, no panic), or success where the input is fine; never a hang.
+
+use crate::util::{copy_spec, root, tempdir};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What a case must end in.
+enum Want {
+    /// Exit status 1 and every string in stderr.
+    Error(&'static [&'static str]),
+    /// Exit status 0 and every string in stdout or stderr.
+    Ok(&'static [&'static str]),
+}
+
+/// How a case prepares its folder.
+enum Setup {
+    Nothing,
+    /// Copies the spec to `spec/` and replaces the first `old` with `new` in `file`.
+    SpecEdit(&'static str, &'static str, &'static str),
+    Custom(fn(&Path)),
+}
+
+impl Setup {
+    fn apply(&self, dir: &Path) {
+        match self {
+            Setup::Nothing => {}
+            Setup::SpecEdit(file, old, new) => spec_with(dir, file, old, new),
+            Setup::Custom(f) => f(dir),
+        }
+    }
+}
+
+/// One row of the table: a name, how to prepare the folder, the arguments, the outcome.
+struct Case {
+    name: &'static str,
+    setup: Setup,
+    args: &'static [&'static str],
+    want: Want,
+}
+
+/// Longest a case may run (the slowest, a whole morph, takes about 1 s).
+const LIMIT: Duration = Duration::from_secs(60);
+
+/// Longest error output: a message quotes at most a line of the bad input.
+const MAX_STDERR: usize = 2000;
+
+fn run(dir: &Path, args: &[&str]) -> (Option<i32>, String, String, Duration) {
+    let started = Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_canter"))
+        .args(args)
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run canter");
+    let (mut out, mut err) = (child.stdout.take(), child.stderr.take());
+    let reader = std::thread::spawn(move || {
+        let mut o = Vec::new();
+        let mut e = Vec::new();
+        use std::io::Read;
+        if let Some(s) = out.as_mut() {
+            let _ = s.read_to_end(&mut o);
+        }
+        if let Some(s) = err.as_mut() {
+            let _ = s.read_to_end(&mut e);
+        }
+        (o, e)
+    });
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s.code();
+        }
+        if started.elapsed() > LIMIT {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let (o, e) = reader.join().expect("reader");
+    (
+        status,
+        String::from_utf8_lossy(&o).into_owned(),
+        String::from_utf8_lossy(&e).into_owned(),
+        started.elapsed(),
+    )
+}
+
+/// Copies the spec to `spec/` and applies `edit` (old, new) to one of its files.
+fn spec_with(dir: &Path, file: &str, old: &str, new: &str) {
+    let spec = copy_spec(dir);
+    let text = std::fs::read_to_string(spec.join(file)).expect("spec file");
+    assert!(text.contains(old), "{file} has no `{old}`");
+    std::fs::write(spec.join(file), text.replacen(old, new, 1)).expect("write");
+}
+
+fn pony_sheet(dir: &Path) {
+    std::fs::copy(
+        root().join("protocols/examples/pony-tape.csv"),
+        dir.join("pony.csv"),
+    )
+    .expect("copy");
+}
+
+const BUILD: &[&str] = &[
+    "canonical",
+    "build",
+    "--spec",
+    "spec",
+    "--out",
+    "x.glb",
+    "-q",
+];
+
+fn cases() -> Vec<Case> {
+    vec![
+        Case {
+            name: "spec: slices = 2^64-1",
+            setup: Setup::SpecEdit(
+                "muscles.toml",
+                "slices = 5",
+                "slices = 18446744073709551615",
+            ),
+            args: BUILD,
+            want: Want::Error(&["muscles.toml:", "field `slices`", "out of range"]),
+        },
+        Case {
+            name: "spec: slices = 1e9",
+            setup: Setup::SpecEdit("muscles.toml", "slices = 5", "slices = 1000000000"),
+            args: BUILD,
+            want: Want::Error(&["field `slices`", "from 3 to 64"]),
+        },
+        Case {
+            name: "spec: cell = 0",
+            setup: Setup::SpecEdit("creature.toml", "cell = 0.018", "cell = 0.0"),
+            args: BUILD,
+            want: Want::Error(&["creature.toml:15: field `cell`"]),
+        },
+        Case {
+            name: "spec: cell = nan",
+            setup: Setup::SpecEdit("creature.toml", "cell = 0.018", "cell = nan"),
+            args: BUILD,
+            want: Want::Error(&["field `cell`", "nan"]),
+        },
+        Case {
+            name: "spec: cell = 0.0001",
+            setup: Setup::SpecEdit("creature.toml", "cell = 0.018", "cell = 0.0001"),
+            args: BUILD,
+            want: Want::Error(&["field `cell`"]),
+        },
+        Case {
+            name: "spec: cell = 0.005 (over the grid budget)",
+            setup: Setup::SpecEdit("creature.toml", "cell = 0.018", "cell = 0.005"),
+            args: BUILD,
+            want: Want::Error(&["grid points", "raise `cell`"]),
+        },
+        Case {
+            name: "spec: blend = inf",
+            setup: Setup::SpecEdit("creature.toml", "blend = 0.03", "blend = inf"),
+            args: BUILD,
+            want: Want::Error(&["field `blend`"]),
+        },
+        Case {
+            name: "spec: relax_passes = 4e9",
+            setup: Setup::SpecEdit(
+                "creature.toml",
+                "relax_passes = 6",
+                "relax_passes = 4000000000",
+            ),
+            args: BUILD,
+            want: Want::Error(&["field `relax_passes`"]),
+        },
+        Case {
+            name: "spec: a tissue radius of 300 m",
+            setup: Setup::SpecEdit(
+                "tissue.toml",
+                "radii = [0.3, 0.34, 0.56]",
+                "radii = [0.3, 300, 0.56]",
+            ),
+            args: BUILD,
+            want: Want::Error(&["tissue.toml:8: field `radii`"]),
+        },
+        Case {
+            name: "spec: a joint 1e9 m away",
+            setup: Setup::Custom(|d| {
+                let spec = copy_spec(d);
+                let text = std::fs::read_to_string(spec.join("skeleton.toml")).expect("read");
+                let at = text.find("joint = [").expect("a joint") + "joint = ".len();
+                let end = at + text[at..].find(']').expect("a bracket") + 1;
+                let text = format!("{}[1e9, 0.0, 0.0]{}", &text[..at], &text[end..]);
+                std::fs::write(spec.join("skeleton.toml"), text).expect("write");
+            }),
+            args: BUILD,
+            want: Want::Error(&["skeleton.toml:", "field `joint`", "1e9"]),
+        },
+        Case {
+            name: "markers from /dev/zero",
+            setup: Setup::Nothing,
+            args: &["morph", "--markers", "/dev/zero", "--out", "o"],
+            want: Want::Error(&["/dev/zero", "larger than 1 MB"]),
+        },
+        Case {
+            name: "tape from /dev/zero",
+            setup: Setup::Nothing,
+            args: &["morph", "--tape", "/dev/zero", "--out", "o"],
+            want: Want::Error(&["larger than 1 MB"]),
+        },
+        Case {
+            name: "canonical info /dev/zero",
+            setup: Setup::Nothing,
+            args: &["canonical", "info", "/dev/zero"],
+            want: Want::Error(&["larger than 256 MB"]),
+        },
+        Case {
+            name: "replay /dev/zero",
+            setup: Setup::Nothing,
+            args: &["replay", "/dev/zero"],
+            want: Want::Error(&["larger than 256 MB"]),
+        },
+        Case {
+            name: "a tape morph from a folder with no checkout (the built-in horse)",
+            setup: Setup::Custom(pony_sheet),
+            args: &["morph", "--tape", "pony.csv", "--out", "o"],
+            want: Want::Ok(&["wrote o/morphed.glb"]),
+        },
+        Case {
+            name: "canonical info from a folder with no checkout",
+            setup: Setup::Nothing,
+            args: &["canonical", "info"],
+            want: Want::Ok(&["canonical horse"]),
+        },
+    ]
+}
+
+#[test]
+fn every_bad_input_ends_in_its_expected_outcome() {
+    let mut failures = Vec::new();
+    let cases = cases();
+    for case in &cases {
+        let dir = tempdir();
+        case.setup.apply(dir.path());
+        let (status, out, err, took) = run(dir.path(), case.args);
+        let problem = match (&case.want, status) {
+            (_, None) => Some(format!("hung: killed after {took:?}")),
+            _ if err.contains("panicked") => Some(format!("panicked: {err}")),
+            (Want::Error(needles), Some(1)) => {
+                let missing: Vec<_> = needles.iter().filter(|n| !err.contains(*n)).collect();
+                if !missing.is_empty() {
+                    Some(format!("error lacks {missing:?}: {err}"))
+                } else if err.len() > MAX_STDERR {
+                    Some(format!("error of {} bytes", err.len()))
+                } else {
+                    None
+                }
+            }
+            (Want::Ok(needles), Some(0)) => {
+                let both = format!("{out}{err}");
+                let missing: Vec<_> = needles.iter().filter(|n| !both.contains(*n)).collect();
+                (!missing.is_empty()).then(|| format!("output lacks {missing:?}: {both}"))
+            }
+            (_, Some(code)) => Some(format!("exit status {code}: {err}")),
+        };
+        if let Some(p) = problem {
+            failures.push(format!("{}: {p}", case.name));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases failed:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+    eprintln!("bad-input table: {} cases, all as expected", cases.len());
+}
