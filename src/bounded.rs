@@ -23,9 +23,13 @@ pub const POINTS: u64 = 64 << 20;
 /// Reads `path` whole if it holds at most `cap` bytes; larger is an error of kind
 /// `InvalidData` that says so (read no further than `cap` + 1 bytes).
 pub fn read(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
-    let file = std::fs::File::open(path)?;
+    read_from(std::fs::File::open(path)?, cap)
+}
+
+/// [`read`] from an open reader (a file already locked, a pipe).
+pub fn read_from(from: impl Read, cap: u64) -> std::io::Result<Vec<u8>> {
     let mut bytes = Vec::new();
-    file.take(cap + 1).read_to_end(&mut bytes)?;
+    from.take(cap + 1).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > cap {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidData,
@@ -40,7 +44,12 @@ pub fn read(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
 
 /// [`read`] as UTF-8 text.
 pub fn read_text(path: &Path, cap: u64) -> std::io::Result<String> {
-    String::from_utf8(read(path, cap)?).map_err(|e| {
+    utf8(read(path, cap)?)
+}
+
+/// `bytes` as UTF-8 text, or an error of kind `InvalidData` naming the first bad byte.
+pub fn utf8(bytes: Vec<u8>) -> std::io::Result<String> {
+    String::from_utf8(bytes).map_err(|e| {
         std::io::Error::new(
             std::io::ErrorKind::InvalidData,
             format!(

@@ -20,6 +20,7 @@ pub mod bundled;
 pub mod canonical;
 pub mod capture;
 pub mod cli;
+pub mod clip;
 pub mod digitizer;
 pub mod export;
 pub mod geometry;

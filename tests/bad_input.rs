@@ -222,6 +222,32 @@ fn cases() -> Vec<Case> {
             want: Want::Error(&["larger than 256 MB"]),
         },
         Case {
+            name: "digitizer ascii: every line bad",
+            setup: Setup::Custom(|d| {
+                std::fs::write(d.join("p.txt"), "hello\nfoo bar\nx y z\n").expect("write")
+            }),
+            args: &["digitizer", "ascii", "p.txt", "--unit", "mm"],
+            want: Want::Error(&["no point in p.txt: all 3 line(s) bad"]),
+        },
+        Case {
+            name: "a marker sheet with a 900 kB field",
+            setup: Setup::Custom(|d| {
+                let text = format!("id,x,y,z,unit\nwithers,{},1,2,mm\n", "9".repeat(900_000));
+                std::fs::write(d.join("m.csv"), text).expect("write")
+            }),
+            args: &["morph", "--markers", "m.csv", "--out", "o"],
+            want: Want::Error(&["m.csv:2:2", "characters)"]),
+        },
+        Case {
+            name: "a tape sheet whose id is 900 kB",
+            setup: Setup::Custom(|d| {
+                let text = format!("id,value,unit\n{},1,m\n", "g".repeat(900_000));
+                std::fs::write(d.join("t.csv"), text).expect("write")
+            }),
+            args: &["morph", "--tape", "t.csv", "--out", "o"],
+            want: Want::Error(&["t.csv:2:1", "characters)"]),
+        },
+        Case {
             name: "a tape morph from a folder with no checkout (the built-in horse)",
             setup: Setup::Custom(pony_sheet),
             args: &["morph", "--tape", "pony.csv", "--out", "o"],

@@ -383,3 +383,60 @@ fn a_recorded_session_replays_into_a_model_at_its_own_pace() {
     assert_eq!(journal_count(&session, "check"), 0);
     t.keys(&["q"]);
 }
+
+#[test]
+fn one_capture_per_session_an_absurd_point_is_refused_and_a_spoilt_journal_resumes() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let session = d.join("s");
+    let Some(t) = capture_in_tmux("lock", d, &session, "--typed") else {
+        return;
+    };
+    t.wait_for("0/89", Duration::from_secs(20));
+    t.keys(&["-l", "512 88 -140 mm"]);
+    t.keys(&["Enter"]);
+    t.wait_for("1/89", Duration::from_secs(10));
+    t.keys(&["-l", "1e308 1 1 mm"]);
+    t.keys(&["Enter"]);
+    t.wait_for("not taken", Duration::from_secs(10));
+    assert_eq!(journal_count(&session, "capture"), 1);
+
+    // A second capture of the same session, while the first runs: refused, naming it.
+    let second = Tmux::start(
+        "lock2",
+        d,
+        &format!(
+            "sh -c '{} capture --session {} --canonical {}; sleep 30'",
+            bin().display(),
+            session.display(),
+            root().join("canonical/horse.glb").display()
+        ),
+    )
+    .expect("tmux");
+    let s = second.wait_for("another canter capture", Duration::from_secs(20));
+    assert!(s.contains(&format!("pid {}", t.pid())), "{s}");
+    drop(second);
+    t.keys(&["q"]);
+    t.wait_exit(Duration::from_secs(10));
+    drop(t);
+
+    // A line spoilt by hand (or by a disk) in the middle, and a capture after it.
+    let journal = session.join("journal.jsonl");
+    let mut text = std::fs::read_to_string(&journal).expect("journal");
+    text.push_str("{\"event\":\"capture\",\"id\":\"nosuch\"\n");
+    text.push_str(
+        "{\"event\":\"capture\",\"id\":\"poll\",\"point_mm\":[1,2,3],\"raw_mm\":[1,2,3],\"base\":0}\n",
+    );
+    std::fs::write(&journal, &text).expect("write");
+    let t = capture_in_tmux("lock3", d, &session, "").expect("tmux");
+    let s = t.wait_for("aside", Duration::from_secs(20));
+    assert!(s.contains("1/89"), "{s}");
+    let side = std::fs::read_to_string(session.join("journal.set-aside-1.jsonl")).expect("side");
+    assert!(
+        side.starts_with("{\"event\":\"capture\",\"id\":\"nosuch\""),
+        "{side}"
+    );
+    assert!(side.contains("\"poll\""), "{side}");
+    assert_eq!(journal_count(&session, "capture"), 1);
+    t.keys(&["q"]);
+}

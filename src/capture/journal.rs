@@ -95,20 +95,67 @@ pub enum JournalError {
         /// What failed.
         source: std::io::Error,
     },
-    /// A line is not a journal entry (a truncated last line is tolerated: see
-    /// [`Journal::open`]).
-    #[error("{path}:{line}: not a journal entry: {message}")]
-    Corrupt {
-        /// The journal file.
-        path: PathBuf,
-        /// 1-based line.
-        line: usize,
-        /// The parser's complaint.
-        message: String,
+    /// Another `canter capture` holds the session open.
+    #[error(
+        "{dir} is open in another canter capture{}; finish or quit that one first (a session is taken by one capture at a time)",
+        match pid { Some(p) => format!(" (pid {p})"), None => String::new() }
+    )]
+    Busy {
+        /// The session directory.
+        dir: PathBuf,
+        /// The holder's process id, as it wrote it.
+        pid: Option<u32>,
     },
 }
 
-/// An open journal.
+/// One line of a journal as read back: where it starts, its text, and its entry or why it
+/// is not one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Line {
+    /// 1-based line number.
+    pub number: usize,
+    /// Byte offset of the line in the file.
+    pub offset: usize,
+    /// The line as written, end of line included.
+    pub raw: String,
+    /// The entry, or the parser's complaint.
+    pub entry: Result<Entry, String>,
+}
+
+/// Reads a journal's text into lines. Blank lines are left out; a last line cut short by a
+/// crash mid-write (no end of line, not an entry) is left out too, and so is everything
+/// after it. Never fails: a line that is not an entry says why in [`Line::entry`].
+pub fn parse(text: &str) -> Vec<Line> {
+    let mut lines = Vec::new();
+    let mut offset = 0;
+    let total = text.split_inclusive('\n').count();
+    for (k, raw) in text.split_inclusive('\n').enumerate() {
+        let at = offset;
+        offset += raw.len();
+        let line = raw.trim_end_matches(['\n', '\r']);
+        if line.trim().is_empty() {
+            continue;
+        }
+        let entry = serde_json::from_str::<Entry>(line).map_err(|e| e.to_string());
+        if entry.is_err() && k + 1 == total && !raw.ends_with('\n') {
+            break;
+        }
+        lines.push(Line {
+            number: k + 1,
+            offset: at,
+            raw: raw.to_string(),
+            entry,
+        });
+    }
+    lines
+}
+
+/// The end of the journal's usable text: after the last line [`parse`] kept.
+fn kept_len(lines: &[Line]) -> usize {
+    lines.last().map_or(0, |l| l.offset + l.raw.len())
+}
+
+/// An open journal, locked for the life of the value: one capture per session.
 #[derive(Debug)]
 pub struct Journal {
     path: PathBuf,
@@ -120,55 +167,91 @@ pub fn path_in(dir: &Path) -> PathBuf {
     dir.join("journal.jsonl")
 }
 
+/// The file in which the holder of a session's lock writes its process id.
+fn pid_path(dir: &Path) -> PathBuf {
+    dir.join("capture.pid")
+}
+
 impl Journal {
-    /// Opens (creating) the journal of session directory `dir` and reads its entries. A
-    /// last line cut short by a crash mid-write is dropped (and trimmed from the file);
-    /// any other bad line is an error.
-    pub fn open(dir: &Path) -> Result<(Journal, Vec<Entry>), JournalError> {
+    /// Opens (creating) the journal of session directory `dir`, takes its lock, and reads
+    /// its lines (see [`parse`]). A torn last line is trimmed from the file. The lock is
+    /// the operating system's (released when the process ends, kill -9 included), so a
+    /// lock left by a crash is taken over; `capture.pid` names the holder.
+    ///
+    /// # Errors
+    /// [`JournalError::Busy`] while another process holds the session, else
+    /// [`JournalError::Io`].
+    pub fn open(dir: &Path) -> Result<(Journal, Vec<Line>), JournalError> {
         let path = path_in(dir);
         let io = |source| JournalError::Io {
             path: path.clone(),
             source,
         };
         std::fs::create_dir_all(dir).map_err(io)?;
-        let text = match crate::bounded::read_text(&path, crate::bounded::JOURNAL) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-            Err(e) => return Err(io(e)),
-        };
-        let mut entries = Vec::new();
-        let mut good_len = 0usize;
-        let lines: Vec<&str> = text.split_inclusive('\n').collect();
-        for (k, raw) in lines.iter().enumerate() {
-            let line = raw.trim_end_matches(['\n', '\r']);
-            if line.trim().is_empty() {
-                good_len += raw.len();
-                continue;
-            }
-            match serde_json::from_str::<Entry>(line) {
-                Ok(e) => {
-                    entries.push(e);
-                    good_len += raw.len();
-                }
-                Err(_) if k + 1 == lines.len() && !raw.ends_with('\n') => break,
-                Err(e) => {
-                    return Err(JournalError::Corrupt {
-                        path: path.clone(),
-                        line: k + 1,
-                        message: e.to_string(),
-                    });
-                }
-            }
-        }
-        let file = std::fs::OpenOptions::new()
+        let mut file = std::fs::OpenOptions::new()
             .create(true)
+            .read(true)
             .append(true)
             .open(&path)
             .map_err(io)?;
-        if good_len < text.len() {
-            file.set_len(good_len as u64).map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let pid = std::fs::read_to_string(pid_path(dir))
+                    .ok()
+                    .and_then(|t| t.trim().parse().ok());
+                return Err(JournalError::Busy {
+                    dir: dir.to_path_buf(),
+                    pid,
+                });
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
         }
-        Ok((Journal { path, file }, entries))
+        std::fs::write(pid_path(dir), format!("{}\n", std::process::id())).map_err(io)?;
+        let bytes = crate::bounded::read_from(&mut file, crate::bounded::JOURNAL).map_err(io)?;
+        let text = crate::bounded::utf8(bytes).map_err(io)?;
+        let lines = parse(&text);
+        if kept_len(&lines) < text.len() {
+            file.set_len(kept_len(&lines) as u64).map_err(io)?;
+        }
+        Ok((Journal { path, file }, lines))
+    }
+
+    /// Moves `tail` (the last lines read, from the first one resume could not use) out of
+    /// the journal into a side file beside it, `journal.set-aside-N.jsonl`, and returns that
+    /// file's path. Nothing is lost: the side file is on disk before the journal is cut.
+    ///
+    /// # Errors
+    /// [`JournalError::Io`] when either file cannot be written; the journal is then untouched.
+    pub fn set_aside(&mut self, tail: &[Line]) -> Result<PathBuf, JournalError> {
+        let Some(first) = tail.first() else {
+            return Ok(self.path.clone());
+        };
+        let dir = self.path.parent().unwrap_or(Path::new("."));
+        let side = (1..)
+            .map(|n| dir.join(format!("journal.set-aside-{n}.jsonl")))
+            .find(|p| !p.exists())
+            .unwrap_or_else(|| dir.join("journal.set-aside.jsonl"));
+        let io = |source| JournalError::Io {
+            path: side.clone(),
+            source,
+        };
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&side)
+            .map_err(io)?;
+        for l in tail {
+            f.write_all(l.raw.as_bytes()).map_err(io)?;
+        }
+        f.sync_all().map_err(io)?;
+        let io = |source| JournalError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.file.set_len(first.offset as u64).map_err(io)?;
+        self.file.sync_data().map_err(io)?;
+        Ok(side)
     }
 
     /// Appends `entry` and flushes it to disk before returning.
@@ -197,6 +280,10 @@ impl Journal {
 mod tests {
     use super::*;
 
+    fn entries(lines: &[Line]) -> Vec<Entry> {
+        lines.iter().map(|l| l.entry.clone().unwrap()).collect()
+    }
+
     #[test]
     fn entries_survive_reopening_and_a_torn_last_line_is_dropped() {
         let dir = tempfile::tempdir().unwrap();
@@ -221,22 +308,57 @@ mod tests {
         f.write_all(b"{\"event\":\"skip\",\"id\":\"nas").unwrap();
         drop(f);
         let (mut j, e) = Journal::open(dir.path()).unwrap();
-        assert_eq!(e, vec![a.clone(), b.clone()]);
+        assert_eq!(entries(&e), vec![a.clone(), b.clone()]);
         j.append(&Entry::Skip {
             id: "nasion".into(),
         })
         .unwrap();
+        drop(j);
         let (_, e) = Journal::open(dir.path()).unwrap();
         assert_eq!(e.len(), 3);
-        // A bad line in the middle is an error that names it.
-        std::fs::write(
-            &p,
-            "{\"event\":\"finish\"}\ngarbage\n{\"event\":\"finish\"}\n",
-        )
-        .unwrap();
+    }
+
+    #[test]
+    fn a_bad_line_in_the_middle_is_kept_with_its_complaint_and_can_be_set_aside() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = path_in(dir.path());
+        let text = "{\"event\":\"finish\"}\ngarbage\n{\"event\":\"finish\"}\n";
+        std::fs::write(&p, text).unwrap();
+        let (mut j, lines) = Journal::open(dir.path()).unwrap();
+        assert_eq!(lines.len(), 3);
+        assert_eq!((lines[1].number, lines[1].offset), (2, 19));
+        assert!(lines[1].entry.is_err());
+        let side = j.set_aside(&lines[1..]).unwrap();
+        assert_eq!(side, dir.path().join("journal.set-aside-1.jsonl"));
+        assert_eq!(
+            std::fs::read_to_string(&side).unwrap(),
+            "garbage\n{\"event\":\"finish\"}\n"
+        );
+        j.append(&Entry::Finish).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&p).unwrap(),
+            "{\"event\":\"finish\"}\n{\"event\":\"finish\"}\n"
+        );
+    }
+
+    #[test]
+    fn a_second_open_of_a_session_is_refused_naming_the_holder() {
+        let dir = tempfile::tempdir().unwrap();
+        let (j, _) = Journal::open(dir.path()).unwrap();
         match Journal::open(dir.path()) {
-            Err(JournalError::Corrupt { line: 2, .. }) => {}
+            Err(JournalError::Busy { pid: Some(p), .. }) => assert_eq!(p, std::process::id()),
             other => panic!("{other:?}"),
+        }
+        drop(j);
+        assert!(Journal::open(dir.path()).is_ok());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn parse_never_panics_and_offsets_point_at_their_lines(text in "(\\PC{0,30}\n?){0,8}") {
+            for l in parse(&text) {
+                proptest::prop_assert_eq!(&text[l.offset..l.offset + l.raw.len()], l.raw.as_str());
+            }
         }
     }
 }

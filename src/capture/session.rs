@@ -2,7 +2,7 @@
 //! operator action becomes an [`Entry`]; the caller journals it and then applies it, so
 //! what is on screen is always what is on disk.
 
-use super::journal::Entry;
+use super::journal::{Entry, Line};
 use crate::morph::fit::{Similarity, fit};
 use glam::{DMat3, DQuat, DVec3};
 
@@ -34,6 +34,22 @@ pub struct Rebasing {
 
 /// The least a re-basing fit needs.
 pub const REBASE_MIN: usize = 3;
+
+/// Farthest a point may lie from the arm's origin, millimetres: a digitizer arm reaches
+/// about 1.3 m and a tracker a few metres; this bounds any frame a horse fits in.
+pub const REACH_MM: f64 = crate::input::MARKER_REACH_M * 1e3;
+
+/// A session read back from its journal, with the first line resume could not use.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resumed {
+    /// The state the usable lines describe.
+    pub session: Session,
+    /// Lines used (the journal's prefix up to the first refused one).
+    pub used: usize,
+    /// The first line not used and why: not an entry, or an entry that fails
+    /// [`Session::check`]. It and every line after it are to be set aside.
+    pub refused: Option<(usize, String)>,
+}
 
 /// A capture session's state.
 #[derive(Clone, Debug, PartialEq)]
@@ -92,6 +108,143 @@ impl Session {
             s.apply(e);
         }
         s
+    }
+
+    /// The session that a journal's `lines` describe, each entry checked as if it had just
+    /// been made ([`Session::check`]); stops at the first line that is not an entry or
+    /// fails its check.
+    pub fn resume(mode: Mode, lines: &[Line]) -> Resumed {
+        let mut session = Session::new(mode);
+        for (k, line) in lines.iter().enumerate() {
+            let verdict = match &line.entry {
+                Ok(e) => session.check(e).map(|()| e),
+                Err(why) => Err(format!("not a journal entry ({why})")),
+            };
+            match verdict {
+                Ok(e) => session.apply(e),
+                Err(why) => {
+                    return Resumed {
+                        session,
+                        used: k,
+                        refused: Some((line.number, why)),
+                    };
+                }
+            }
+        }
+        Resumed {
+            session,
+            used: lines.len(),
+            refused: None,
+        }
+    }
+
+    /// Whether `e` can be applied to this state: ids in the protocol of this mode, points
+    /// finite and within [`REACH_MM`], values within the measurement's plausible range,
+    /// bases in order, a re-base transform rigid. The capture screen checks every entry
+    /// it makes, and resume every entry it reads.
+    pub fn check(&self, e: &Entry) -> Result<(), String> {
+        let known = |id: &str, want: Mode| match self.index(id) {
+            Some(_) if self.mode == want => Ok(()),
+            _ => Err(format!(
+                "`{}` is not one of the {} of this session",
+                crate::clip::line(id),
+                match self.mode {
+                    Mode::Markers => "markers",
+                    Mode::Tape => "measurements",
+                }
+            )),
+        };
+        let any = |id: &str| known(id, self.mode);
+        let point = |what: &str, p: &[f64; 3]| {
+            if p.iter().all(|c| c.is_finite() && c.abs() <= REACH_MM) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{what} {p:?} mm is not a point within {} m of the arm",
+                    REACH_MM / 1e3
+                ))
+            }
+        };
+        match e {
+            Entry::Start { mode, .. } if mode != self.mode.name() => Err(format!(
+                "a `{}` start in a {} session",
+                crate::clip::line(mode),
+                self.mode.name()
+            )),
+            Entry::Start { .. } | Entry::RebaseCancelled | Entry::Finish => Ok(()),
+            Entry::Capture {
+                id,
+                point_mm,
+                raw_mm,
+                base,
+            } => {
+                known(id, Mode::Markers)?;
+                point("the point", point_mm)?;
+                point("the arm's reading", raw_mm)?;
+                if *base > self.base() {
+                    return Err(format!(
+                        "base {base} before the re-base that makes it (at base {})",
+                        self.base()
+                    ));
+                }
+                Ok(())
+            }
+            Entry::Measurement { id, value_m, .. } => {
+                known(id, Mode::Tape)?;
+                let (min, max) = crate::input::TapeSheet::plausible_range(id).unwrap_or((0.0, 5.0));
+                if value_m.is_finite() && (min..=max).contains(value_m) {
+                    Ok(())
+                } else {
+                    Err(format!("{value_m} m is outside {min}-{max} m for {id}"))
+                }
+            }
+            Entry::Skip { id } | Entry::Retake { id } => any(id),
+            Entry::RebasePoint { id, raw_mm } => {
+                known(id, Mode::Markers)?;
+                point("the arm's reading", raw_mm)
+            }
+            Entry::Rebase {
+                base,
+                transform,
+                rms_mm,
+                markers,
+            } => {
+                if *base != self.bases.len() {
+                    return Err(format!(
+                        "re-base to base {base}, expected {}",
+                        self.bases.len()
+                    ));
+                }
+                for m in markers {
+                    known(m, Mode::Markers)?;
+                }
+                let m = DMat3::from_cols_array_2d(&[
+                    [transform[0][0], transform[1][0], transform[2][0]],
+                    [transform[0][1], transform[1][1], transform[2][1]],
+                    [transform[0][2], transform[1][2], transform[2][2]],
+                ]);
+                let rigid = transform.iter().flatten().all(|v| v.is_finite())
+                    && (m.transpose() * m).abs_diff_eq(DMat3::IDENTITY, 1e-6)
+                    && m.determinant() > 0.0
+                    && transform.iter().all(|r| r[3].abs() <= 2.0 * REACH_MM);
+                if !rigid || !rms_mm.is_finite() || *rms_mm < 0.0 {
+                    return Err("the re-base transform is not a rigid motion within reach".into());
+                }
+                Ok(())
+            }
+            Entry::Check {
+                id,
+                distance_mm,
+                limit_mm,
+            } => {
+                known(id, Mode::Markers)?;
+                if distance_mm.is_finite() && limit_mm.is_finite() {
+                    Ok(())
+                } else {
+                    Err("a check distance that is not a number".into())
+                }
+            }
+        }
     }
 
     /// The protocol index of `id`.
@@ -388,5 +541,82 @@ mod tests {
         let g = from_rows(&to_rows(&f));
         let p = DVec3::new(0.4, 5.0, -7.0);
         assert!(f.apply(p).distance(g.apply(p)) < 1e-9);
+    }
+
+    #[test]
+    fn every_kind_of_bad_entry_is_refused_with_a_reason() {
+        let s = Session::new(Mode::Markers);
+        let cap = |id: &str, p: [f64; 3]| Entry::Capture {
+            id: id.into(),
+            point_mm: p,
+            raw_mm: p,
+            base: 0,
+        };
+        assert_eq!(s.check(&cap("withers", [1.0, 2.0, 3.0])), Ok(()));
+        for (e, why) in [
+            (cap("wihters", [1.0, 2.0, 3.0]), "not one of the markers"),
+            (cap("withers", [1e308, 1.0, 1.0]), "within 10 m"),
+            (cap("withers", [f64::NAN, 1.0, 1.0]), "within 10 m"),
+            (
+                Entry::Measurement {
+                    id: "heart_girth".into(),
+                    value_m: 1.8,
+                    text: "180".into(),
+                },
+                "not one of the markers",
+            ),
+            (
+                Entry::Capture {
+                    id: "withers".into(),
+                    point_mm: [0.0; 3],
+                    raw_mm: [0.0; 3],
+                    base: 2,
+                },
+                "base 2",
+            ),
+            (
+                Entry::Rebase {
+                    base: 1,
+                    transform: [
+                        [2.0, 0.0, 0.0, 0.0],
+                        [0.0, 1.0, 0.0, 0.0],
+                        [0.0, 0.0, 1.0, 0.0],
+                    ],
+                    rms_mm: 0.1,
+                    markers: vec![],
+                },
+                "not a rigid motion",
+            ),
+        ] {
+            let got = s.check(&e).unwrap_err();
+            assert!(got.contains(why), "{e:?}: {got}");
+        }
+        let t = Session::new(Mode::Tape);
+        let m = |v: f64| Entry::Measurement {
+            id: "heart_girth".into(),
+            value_m: v,
+            text: String::new(),
+        };
+        assert_eq!(t.check(&m(1.8)), Ok(()));
+        assert!(t.check(&m(18.0)).unwrap_err().contains("outside"));
+    }
+
+    #[test]
+    fn resume_stops_at_the_first_line_it_cannot_use() {
+        let text = concat!(
+            "{\"event\":\"start\",\"mode\":\"tape\",\"source\":\"t\"}\n",
+            "{\"event\":\"measurement\",\"id\":\"heart_girth\",\"value_m\":1.8,\"text\":\"180\"}\n",
+            "{\"event\":\"measurement\",\"id\":\"heart_girth\",\"value_m\":1e308,\"text\":\"x\"}\n",
+            "{\"event\":\"skip\",\"id\":\"neck_length\"}\n",
+        );
+        let lines = super::super::journal::parse(text);
+        let r = Session::resume(Mode::Tape, &lines);
+        assert_eq!(r.used, 2);
+        let (line, why) = r.refused.unwrap();
+        assert_eq!(line, 3);
+        assert!(why.contains("outside"), "{why}");
+        assert_eq!(r.session.taken_count(), 1);
+        let r = Session::resume(Mode::Tape, &super::super::journal::parse("garbage\n"));
+        assert_eq!((r.used, r.refused.unwrap().0), (0, 1));
     }
 }

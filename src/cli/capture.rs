@@ -201,8 +201,8 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     }
     let canonical_path = a.canonical.clone();
     let canonical = Arc::new(paths::canonical_model(canonical_path.as_deref()).load_model()?);
-    let (mut journal, entries) = Journal::open(&a.session)?;
-    let journaled = entries.iter().find_map(|e| match e {
+    let (mut journal, lines) = Journal::open(&a.session)?;
+    let journaled = lines.first().and_then(|l| match l.entry.as_ref().ok()? {
         Entry::Start { source, .. } => serde_json::from_str::<SourceSpec>(source).ok(),
         _ => None,
     });
@@ -222,13 +222,31 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         ),
     };
     let mode = spec.mode();
+    let resumed = Session::resume(mode, &lines);
+    let set_aside = match &resumed.refused {
+        Some((line, why)) => {
+            let side = journal.set_aside(&lines[resumed.used..])?;
+            Some(format!(
+                "journal line {line} set aside ({why}), with {} later line(s), in {}",
+                lines.len() - resumed.used - 1,
+                side.file_name().map_or(side.display().to_string(), |n| n
+                    .to_string_lossy()
+                    .into_owned())
+            ))
+        }
+        None => None,
+    };
     if journaled.is_none() {
         journal.append(&Entry::Start {
             mode: mode.name().into(),
             source: serde_json::to_string(&spec)?,
         })?;
     }
-    let session = Session::replay(mode, &entries);
+    let entries: Vec<&Entry> = lines[..resumed.used]
+        .iter()
+        .filter_map(|l| l.entry.as_ref().ok())
+        .collect();
+    let session = resumed.session;
     let resumed = session.taken_count();
     let worker = Worker::spawn(canonical.clone());
     let mut app = App {
@@ -245,12 +263,12 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         flagged: Vec::new(),
         posed: None,
         busy_since: None,
-        status: if resumed > 0 {
-            format!("resumed {}: {resumed} taken", a.session.display())
-        } else {
-            "ready".into()
+        warning: set_aside.is_some(),
+        status: match set_aside {
+            Some(note) => note,
+            None if resumed > 0 => format!("resumed {}: {resumed} taken", a.session.display()),
+            None => "ready".into(),
         },
-        warning: false,
         input: String::new(),
         tip: None,
         pedal: false,
@@ -467,11 +485,16 @@ impl App {
         self.warning = warning;
     }
 
-    /// Journals `e` (flushed to disk), then applies it.
-    fn record(&mut self, e: Entry) -> anyhow::Result<()> {
+    /// Checks `e` ([`Session::check`]), journals it (flushed to disk), then applies it;
+    /// `false` (and the reason on the status line) when the check refuses it.
+    fn record(&mut self, e: Entry) -> anyhow::Result<bool> {
+        if let Err(why) = self.session.check(&e) {
+            self.say(format!("not taken: {why}"), true);
+            return Ok(false);
+        }
         self.journal.append(&e)?;
         self.session.apply(&e);
-        Ok(())
+        Ok(true)
     }
 
     fn select(&mut self, d: isize) {
@@ -610,11 +633,13 @@ impl App {
                 let id = self.session.ids[self.session.current].clone();
                 match parse_measurement(&id, &text) {
                     Ok(v) => {
-                        self.record(Entry::Measurement {
+                        if !self.record(Entry::Measurement {
                             id: id.clone(),
                             value_m: v,
                             text: text.clone(),
-                        })?;
+                        })? {
+                            return Ok(());
+                        }
                         self.say(format!("{id} = {:.1} cm", v * 100.0), false);
                         self.after_change();
                     }
@@ -650,7 +675,9 @@ impl App {
         let id = self.session.ids[self.session.current].clone();
         let i = self.session.current;
         let rebasing = matches!(e, Entry::RebasePoint { .. });
-        self.record(e)?;
+        if !self.record(e)? {
+            return Ok(());
+        }
         if rebasing {
             let msg = match self.session.rebase_fit() {
                 Some((_, rms)) => format!(

@@ -469,7 +469,7 @@ pub fn run_ascii(args: &AsciiArgs, out: &mut dyn Write) -> Result<()> {
             }
         }
     } else {
-        let mut input: Box<dyn Read> = if args.source == "-" {
+        let input: Box<dyn Read> = if args.source == "-" {
             Box::new(std::io::stdin())
         } else {
             Box::new(
@@ -477,14 +477,23 @@ pub fn run_ascii(args: &AsciiArgs, out: &mut dyn Write) -> Result<()> {
                     .with_context(|| format!("opening {}", args.source))?,
             )
         };
+        let mut input = input.take(crate::bounded::POINTS + 1);
+        let mut read = 0u64;
         let mut buf = [0u8; 8192];
         loop {
+            anyhow::ensure!(
+                read <= crate::bounded::POINTS,
+                "{}: larger than {} (the most canter reads of typed points): is it the right file?",
+                crate::clip::line(&args.source),
+                crate::bounded::size(crate::bounded::POINTS)
+            );
             let n = input
                 .read(&mut buf)
                 .with_context(|| format!("reading {}", args.source))?;
             if n == 0 {
                 break;
             }
+            read += n as u64;
             mus.push(&buf[..n]);
             ftk.push(&buf[..n]);
             drain(&mut mus, &mut ftk);
@@ -493,6 +502,8 @@ pub fn run_ascii(args: &AsciiArgs, out: &mut dyn Write) -> Result<()> {
     mus.finish();
     ftk.finish();
     drain(&mut mus, &mut ftk);
+    let all_bad = points.is_empty() && !errors.is_empty();
+    let bad = errors.len();
     if args.json {
         serde_json::to_writer_pretty(&mut *out, &AsciiJson { points, errors })?;
         writeln!(out)?;
@@ -509,6 +520,16 @@ pub fn run_ascii(args: &AsciiArgs, out: &mut dyn Write) -> Result<()> {
             points.len(),
             errors.len()
         )?;
+    }
+    if all_bad {
+        anyhow::bail!(
+            "no point in {}: all {bad} line(s) bad (is --format {} right?)",
+            crate::clip::line(&args.source),
+            match args.format {
+                AsciiFormat::Mus => "mus",
+                AsciiFormat::Fastrak => "fastrak",
+            }
+        );
     }
     Ok(())
 }

@@ -232,7 +232,7 @@ pub enum InputError {
     },
     /// A row's id is empty or not in the protocol. Use an id of the protocol file (see
     /// `canter markers` or `canter measurements`).
-    #[error("{at}: {}", unknown_id_message(*sheet, id, hint))]
+    #[error("{at}: {}", unknown_id_message(*sheet, &crate::clip::line(id), hint))]
     UnknownId {
         /// Where.
         at: InputLocation,
@@ -255,7 +255,7 @@ pub enum InputError {
     },
     /// The unit is missing or not one of mm, cm, m, in. Every row with a value names its
     /// unit.
-    #[error("{at}: {}", unit_message(found))]
+    #[error("{at}: {}", unit_message(&crate::clip::line(found)))]
     Unit {
         /// Where.
         at: InputLocation,
@@ -264,7 +264,7 @@ pub enum InputError {
     },
     /// A value is not a number, or not a finite one. Type a plain decimal number with a
     /// decimal point, such as `152.5`.
-    #[error("{at}: `{text}` is not a {}number{hint}", if *parsed { "finite " } else { "" })]
+    #[error("{at}: `{}` is not a {}number{hint}", crate::clip::line(text), if *parsed { "finite " } else { "" })]
     NotANumber {
         /// Where.
         at: InputLocation,
@@ -286,7 +286,10 @@ pub enum InputError {
     },
     /// A row has more fields than the header. Remove the extra field, or quote a field that
     /// contains a comma.
-    #[error("{at}: unexpected extra field `{text}`; the columns are {columns}")]
+    #[error(
+        "{at}: unexpected extra field `{}`; the columns are {columns}",
+        crate::clip::line(text)
+    )]
     ExtraField {
         /// Where the extra field is.
         at: InputLocation,
@@ -317,7 +320,7 @@ pub enum InputError {
     },
     /// A value outside the range plausible for a horse. Check the unit (the message suggests
     /// one that would fit) and the reading.
-    #[error("{at}: {}", range_message(text, *unit, *min, *max, *id, *suggest))]
+    #[error("{at}: {}", range_message(&crate::clip::line(text), *unit, *min, *max, *id, *suggest))]
     OutOfRange {
         /// Where.
         at: InputLocation,

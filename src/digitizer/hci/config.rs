@@ -194,6 +194,12 @@ impl Request for GetParams {
             });
         }
         let v: [i16; 18] = std::array::from_fn(|i| i16_at(reply, 2 + 2 * i));
+        if v.iter().all(|&w| w == v[0]) {
+            return Err(HciError::BlankParams {
+                command: 0xC0,
+                word: v[0] as u16,
+            });
+        }
         Ok(ArmParams {
             alpha: std::array::from_fn(|i| v[i]),
             a: std::array::from_fn(|i| v[6 + i]),
@@ -384,6 +390,12 @@ mod tests {
 
     #[test]
     fn params_length_byte_is_checked() {
+        let mut blank = vec![0xC0, 36];
+        blank.extend([0xFF; 36]);
+        assert_eq!(
+            GetParams.decode(&blank).unwrap_err().to_string(),
+            "command 0xC0: every calibration word is 0xFFFF: no arm's calibration (a line fault or an erased arm?)"
+        );
         let err = GetParams.reply_len(&[0xC0, 0x20]).unwrap_err();
         assert!(matches!(
             err,

@@ -106,6 +106,18 @@ pub enum HciError {
         /// The id received.
         got: String,
     },
+    /// The calibration block holds no arm: every one of its 18 words the same (0xFFFF from
+    /// a floating line or an erased memory, 0x0000 from a dead one). How to fix: check the
+    /// cable and power, then sign on again; an arm that keeps sending it needs service.
+    #[error(
+        "command 0x{command:02X}: every calibration word is 0x{word:04X}: no arm's calibration (a line fault or an erased arm?)"
+    )]
+    BlankParams {
+        /// The command whose reply it was.
+        command: u8,
+        /// The word repeated.
+        word: u16,
+    },
     /// The arm reports a parameter format canter cannot decode (§7). How to fix: none in the
     /// field; report the format string so a decoder can be added.
     #[error("device reports parameter format {got:?}: expected {PARAM_FORMAT:?}")]
