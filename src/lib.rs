@@ -29,6 +29,7 @@ pub mod input;
 pub mod measure;
 pub mod model;
 pub mod morph;
+pub mod output;
 pub mod protocol;
 pub mod rbf;
 pub mod render;

@@ -106,6 +106,11 @@ fn pony_sheet(dir: &Path) {
     .expect("copy");
 }
 
+/// The canonical horse as `h.glb`.
+fn horse(dir: &Path) {
+    std::fs::copy(root().join("canonical/horse.glb"), dir.join("h.glb")).expect("copy");
+}
+
 const BUILD: &[&str] = &[
     "canonical",
     "build",
@@ -248,6 +253,53 @@ fn cases() -> Vec<Case> {
             want: Want::Error(&["t.csv:2:1", "characters)"]),
         },
         Case {
+            name: "export onto a device",
+            setup: Setup::Custom(horse),
+            args: &["export", "h.glb", "--format", "obj", "--out", "/dev/full"],
+            want: Want::Error(&["/dev/full is a device, not a file"]),
+        },
+        Case {
+            name: "export onto a FIFO",
+            setup: Setup::Custom(|d| {
+                horse(d);
+                let ok = Command::new("mkfifo").arg(d.join("f")).status();
+                assert!(ok.is_ok_and(|s| s.success()), "mkfifo");
+            }),
+            args: &["export", "h.glb", "--format", "obj", "--out", "f"],
+            want: Want::Error(&["f is a FIFO, not a file"]),
+        },
+        Case {
+            name: "export through a link",
+            setup: Setup::Custom(|d| {
+                horse(d);
+                std::fs::write(d.join("real.csv"), "old").expect("write");
+                std::os::unix::fs::symlink("real.csv", d.join("l.csv")).expect("link");
+            }),
+            args: &["export", "h.glb", "--format", "csv", "--out", "l.csv"],
+            want: Want::Ok(&["l.csv is a link: wrote the file it points to"]),
+        },
+        Case {
+            name: "export to standard output",
+            setup: Setup::Custom(horse),
+            args: &["export", "h.glb", "--format", "obj", "--out", "-"],
+            want: Want::Ok(&["wrote standard output", "\nv "]),
+        },
+        Case {
+            name: "a morph to standard output",
+            setup: Setup::Custom(pony_sheet),
+            args: &["morph", "--tape", "pony.csv", "--out", "-"],
+            want: Want::Error(&["standard output"]),
+        },
+        Case {
+            name: "a morph over a folder where report.json is",
+            setup: Setup::Custom(|d| {
+                pony_sheet(d);
+                std::fs::create_dir_all(d.join("o/report.json")).expect("mkdir");
+            }),
+            args: &["morph", "--tape", "pony.csv", "--out", "o"],
+            want: Want::Error(&["o/report.json is a folder, not a file"]),
+        },
+        Case {
             name: "a tape morph from a folder with no checkout (the built-in horse)",
             setup: Setup::Custom(pony_sheet),
             args: &["morph", "--tape", "pony.csv", "--out", "o"],
@@ -302,4 +354,57 @@ fn every_bad_input_ends_in_its_expected_outcome() {
         failures.join("\n")
     );
     eprintln!("bad-input table: {} cases, all as expected", cases.len());
+}
+
+/// The names in `dir`, sorted.
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .expect("read dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_morph_that_cannot_finish_leaves_the_previous_set_and_no_temporary_file() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    pony_sheet(d);
+    let (status, _, err, _) = run(d, &["morph", "--tape", "pony.csv", "--out", "o"]);
+    assert_eq!(status, Some(0), "{err}");
+    let before: Vec<Vec<u8>> = ["morphed.glb", "report.json"]
+        .iter()
+        .map(|f| std::fs::read(d.join("o").join(f)).expect("read"))
+        .collect();
+    let listing = names(&d.join("o"));
+    // A different sheet, into a folder where a file cannot grow past 1 MB (the model is
+    // bigger): as a full disk does, the write fails part way.
+    let sheet = std::fs::read_to_string(d.join("pony.csv")).expect("read");
+    std::fs::write(
+        d.join("pony.csv"),
+        sheet.replace("heart_girth,135", "heart_girth,140"),
+    )
+    .expect("write");
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "trap '' XFSZ; ulimit -f 2048; exec {} morph --tape pony.csv --out o",
+            env!("CARGO_BIN_EXE_canter")
+        ))
+        .current_dir(d)
+        .output()
+        .expect("sh");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("the previous files are unchanged"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(names(&d.join("o")), listing, "temporary files left");
+    for (f, b) in ["morphed.glb", "report.json"].iter().zip(&before) {
+        assert_eq!(
+            &std::fs::read(d.join("o").join(f)).expect("read"),
+            b,
+            "{f} changed"
+        );
+    }
 }

@@ -44,6 +44,7 @@ pub struct AnimateArgs {
 
 /// Runs `canter animate`.
 pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    paths::refuse_stdout(&args.out)?;
     if args.gait != "walk" {
         anyhow::bail!("--gait {}: the only gait is `walk`", args.gait);
     }

@@ -15,7 +15,7 @@ pub struct ExportArgs {
     /// and joint centres).
     #[arg(long)]
     pub format: String,
-    /// The file to write.
+    /// The file to write; `-` for standard output.
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -60,7 +60,18 @@ pub fn run(args: &ExportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             ),
         ),
     };
-    paths::write_atomic(&args.out, &bytes)?;
-    writeln!(out, "wrote {}: {summary}", args.out.display())?;
+    if args.out == std::path::Path::new("-") {
+        use std::io::IsTerminal;
+        anyhow::ensure!(
+            format != "gltf" || !std::io::stdout().is_terminal(),
+            "--out -: a GLB is binary; redirect standard output to a file or a pipe"
+        );
+        out.write_all(&bytes)?;
+        out.flush()?;
+        eprintln!("wrote standard output: {summary}");
+    } else {
+        paths::write_atomic(&args.out, &bytes)?;
+        writeln!(out, "wrote {}: {summary}", args.out.display())?;
+    }
     Ok(())
 }

@@ -165,6 +165,7 @@ pub fn morph_and_report(
 
 /// Runs `canter morph`.
 pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    paths::refuse_stdout(&a.out)?;
     let started = std::time::Instant::now();
     let canonical = paths::canonical_model(a.canonical.as_deref()).load_model()?;
     let t = std::time::Instant::now();
@@ -182,15 +183,17 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let rest = crate::morph::rest::rest_state(&canonical, &rbf, &m)
         .context("cannot stand the morphed horse in the canonical's posture")?;
     report.timings_ms.rest = t.elapsed().as_secs_f64() * 1e3;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
-    paths::write_atomic(&a.out.join("morphed.glb"), &crate::glb::write(&m.model)?)?;
-    paths::write_atomic(&a.out.join("rest.glb"), &crate::glb::write(&rest)?)?;
+    let morphed = crate::glb::write(&m.model)?;
+    let rest = crate::glb::write(&rest)?;
     report.timings_ms.total = started.elapsed().as_secs_f64() * 1e3;
     let json = serde_json::to_string_pretty(&report)?;
-    paths::write_atomic(&a.out.join("report.json"), json.as_bytes())?;
     let text = report.text();
-    paths::write_atomic(&a.out.join("report.txt"), text.as_bytes())?;
+    paths::write_set(&[
+        (&a.out.join("morphed.glb"), &morphed),
+        (&a.out.join("rest.glb"), &rest),
+        (&a.out.join("report.json"), json.as_bytes()),
+        (&a.out.join("report.txt"), text.as_bytes()),
+    ])?;
     if a.json {
         writeln!(out, "{json}")?;
     } else {
@@ -245,6 +248,7 @@ pub fn run_report(a: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 
 /// Runs `canter synth`.
 pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    paths::refuse_stdout(&a.out)?;
     let preset: crate::synth::Preset = a
         .preset
         .parse()
@@ -290,23 +294,17 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
                 .with_context(|| format!("spec {}", spec_source.describe()))?
         }
     };
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
-    if let Some(posture) = &posture {
-        let record = serde_json::json!({
+    let pose = match &posture {
+        Some(posture) => Some(serde_json::to_string_pretty(&serde_json::json!({
             "posture": posture,
             "joints": crate::morph::posture::joint_angles(&s.truth, &canonical),
-        });
-        paths::write_atomic(
-            &a.out.join("pose.json"),
-            serde_json::to_string_pretty(&record)?.as_bytes(),
-        )?;
-    }
+        }))?),
+        None => None,
+    };
     let mut set = input::MarkerSet::new();
     for (info, p) in crate::protocol::markers().iter().zip(&s.markers) {
         set.set(&info.id, Some(*p))?;
     }
-    paths::write_atomic(&a.out.join("markers.csv"), set.to_csv(Unit::Mm).as_bytes())?;
     let mut sheet = input::TapeSheet::new();
     for (info, v) in crate::protocol::tape()
         .iter()
@@ -314,8 +312,24 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     {
         sheet.set(&info.id, v)?;
     }
-    paths::write_atomic(&a.out.join("tape.csv"), sheet.to_csv(Unit::Cm).as_bytes())?;
-    paths::write_atomic(&a.out.join("truth.glb"), &crate::glb::write(&s.truth)?)?;
+    let (markers, tape) = (set.to_csv(Unit::Mm), sheet.to_csv(Unit::Cm));
+    let truth = crate::glb::write(&s.truth)?;
+    let pose_file = a.out.join("pose.json");
+    let mut files: Vec<(&Path, &[u8])> = Vec::new();
+    if let Some(p) = &pose {
+        files.push((&pose_file, p.as_bytes()));
+    }
+    let (m_file, t_file, g_file) = (
+        a.out.join("markers.csv"),
+        a.out.join("tape.csv"),
+        a.out.join("truth.glb"),
+    );
+    files.extend([
+        (m_file.as_path(), markers.as_bytes()),
+        (t_file.as_path(), tape.as_bytes()),
+        (g_file.as_path(), truth.as_slice()),
+    ]);
+    paths::write_set(&files)?;
     writeln!(
         out,
         "synthetic {} (seed {}): withers {:.3} m, body length {:.3} m; wrote markers.csv, tape.csv, truth.glb to {}",

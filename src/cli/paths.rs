@@ -59,24 +59,34 @@ pub fn canonical_spec(given: Option<&Path>) -> Source {
     here_or_built_in(given, "canonical/horse")
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename,
-/// so a failure never leaves a half-written file or destroys the previous one.
+/// Writes one output file whole or not at all ([`crate::output::write_file`]), telling the
+/// user on standard error when a link was followed. `-` is refused: this command's output
+/// is a file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_string())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot replace {}", path.display())
-    })
+    write_set(&[(path, bytes)])
+}
+
+/// Writes a command's files as one set ([`crate::output::OutputSet`]): all of them, or on
+/// a failure none, the previous ones left as they were.
+pub fn write_set(files: &[(&Path, &[u8])]) -> anyhow::Result<()> {
+    let mut set = crate::output::OutputSet::new();
+    for (path, bytes) in files {
+        refuse_stdout(path)?;
+        set.stage(path, bytes)?;
+    }
+    for note in set.commit()?.notes {
+        eprintln!("note: {note}");
+    }
+    Ok(())
+}
+
+/// An error for `-` where a command writes files, not a stream.
+pub fn refuse_stdout(path: &Path) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        !path.starts_with("-"),
+        "`-` (standard output) cannot take this command's output: give a file or folder name"
+    );
+    Ok(())
 }
 
 /// Reads a canter model file.

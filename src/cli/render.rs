@@ -9,6 +9,7 @@ use std::io::Write;
 
 /// Renders one view of a model file to a PNG.
 pub fn run(a: &RenderArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    paths::refuse_stdout(&a.out)?;
     let view: View = a.view.parse().context("--view")?;
     let mut layers = crate::scene::parse_layers(&a.layers)
         .map_err(anyhow::Error::msg)
