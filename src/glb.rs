@@ -904,51 +904,10 @@ pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
     Ok(model)
 }
 
-/// Index checks so that a damaged file fails here rather than panicking later.
+/// The model's numbers and indices checked ([`crate::model::validate`]), so that a damaged
+/// or edited file fails here rather than panicking or exporting `NaN` later.
 fn check(m: &Canonical) -> Result<(), GlbError> {
-    let ns = m.segments.len();
-    let nv = m.skin.mesh.positions.len() as u32;
-    let bad = |what: &str| {
-        Err(GlbError::Data(format!(
-            "{what} refers past the end of its table"
-        )))
-    };
-    if m.segments
-        .iter()
-        .any(|s| s.parent.is_some_and(|p| p >= ns) || s.zone >= m.zones.len())
-    {
-        return bad("a segment");
-    }
-    if m.bones.iter().any(|b| b.segment >= ns) || m.tissues.iter().any(|t| t.segment >= ns) {
-        return bad("a bone or tissue");
-    }
-    if m.muscles
-        .iter()
-        .any(|mu| mu.attachments.is_empty() || mu.attachments.iter().any(|a| a.segment >= ns))
-    {
-        return bad("a muscle");
-    }
-    let anchor_ok = |a: &crate::model::Anchor| match a {
-        crate::model::Anchor::Bone { segment, .. } => *segment < ns,
-        crate::model::Anchor::Muscle { muscle, .. } => *muscle < m.muscles.len(),
-        crate::model::Anchor::Tissue { tissue, .. } => *tissue < m.tissues.len(),
-    };
-    // Vertex indices refer to the skin; a model without one (components only) keeps the
-    // canonical's indices for the skin morph.
-    let vertex_ok = |v: u32| nv == 0 || v < nv;
-    if m.features
-        .iter()
-        .any(|f| !vertex_ok(f.vertex) || !anchor_ok(&f.anchor))
-        || m.markers
-            .iter()
-            .any(|k| !vertex_ok(k.vertex) || !anchor_ok(&k.anchor))
-    {
-        return bad("a feature or marker");
-    }
-    if m.skin.zone.iter().any(|z| *z as usize >= m.zones.len()) {
-        return bad("a skin zone");
-    }
-    Ok(())
+    crate::model::validate(m).map_err(GlbError::Data)
 }
 
 /// The bundled canonical, read once for all unit tests.

@@ -485,6 +485,49 @@ fn tape_leave_out(
         .collect()
 }
 
+/// The largest magnitude of any number a morph report holds (metres, percent, milliseconds).
+pub const REPORT_NUMBER_MAX: f64 = 1e9;
+
+/// Checks the numbers of a report read back from disk: each finite and within
+/// [`REPORT_NUMBER_MAX`], and every r.m.s. non-negative, so an edited file fails with the
+/// field's path instead of printing `-inf`.
+pub fn check_numbers(v: &serde_json::Value) -> Result<(), String> {
+    fn walk(v: &serde_json::Value, path: &mut String) -> Result<(), String> {
+        match v {
+            serde_json::Value::Number(n) => {
+                let x = n.as_f64().unwrap_or(f64::NAN);
+                let negative_rms =
+                    path.rsplit('.').next().is_some_and(|k| k.contains("rms")) && x < 0.0;
+                if !x.is_finite() || x.abs() > REPORT_NUMBER_MAX || negative_rms {
+                    return Err(format!(
+                        "field `{path}`: {x:e} is not a value a morph reports"
+                    ));
+                }
+                Ok(())
+            }
+            serde_json::Value::Array(a) => a.iter().enumerate().try_for_each(|(k, x)| {
+                let len = path.len();
+                path.push_str(&format!("[{k}]"));
+                let r = walk(x, path);
+                path.truncate(len);
+                r
+            }),
+            serde_json::Value::Object(o) => o.iter().try_for_each(|(k, x)| {
+                let len = path.len();
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(&crate::clip::line(k));
+                let r = walk(x, path);
+                path.truncate(len);
+                r
+            }),
+            _ => Ok(()),
+        }
+    }
+    walk(v, &mut String::new())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -111,6 +111,14 @@ fn horse(dir: &Path) {
     std::fs::copy(root().join("canonical/horse.glb"), dir.join("h.glb")).expect("copy");
 }
 
+/// The canonical horse as `h.glb` after `spoil`, with the pony's sheet beside it.
+fn spoilt_horse(dir: &Path, spoil: fn(&mut canter::model::Canonical)) {
+    let mut m = crate::util::canonical().clone();
+    spoil(&mut m);
+    std::fs::write(dir.join("h.glb"), canter::glb::write(&m).expect("encode")).expect("write");
+    pony_sheet(dir);
+}
+
 const BUILD: &[&str] = &[
     "canonical",
     "build",
@@ -298,6 +306,34 @@ fn cases() -> Vec<Case> {
             }),
             args: &["morph", "--tape", "pony.csv", "--out", "o"],
             want: Want::Error(&["o/report.json is a folder, not a file"]),
+        },
+        Case {
+            name: "a GLB with a NaN skin vertex",
+            setup: Setup::Custom(|d| spoilt_horse(d, |m| m.skin.mesh.positions[10].x = f64::NAN)),
+            args: &["canonical", "info", "h.glb"],
+            want: Want::Error(&["cannot load h.glb", "skin vertex 10"]),
+        },
+        Case {
+            name: "a GLB with a vertex 53 m out",
+            setup: Setup::Custom(|d| spoilt_horse(d, |m| m.skin.mesh.positions[0].y = 53.0)),
+            args: &["export", "h.glb", "--format", "obj", "--out", "h.obj"],
+            want: Want::Error(&["skin vertex 0", "within 20 m"]),
+        },
+        Case {
+            name: "a GLB whose segment parents form a cycle",
+            setup: Setup::Custom(|d| spoilt_horse(d, |m| m.segments[0].parent = Some(3))),
+            args: &["morph", "--tape", "pony.csv", "--canonical", "h.glb", "--out", "o"],
+            want: Want::Error(&["segment 0", "parents come before their children"]),
+        },
+        Case {
+            name: "an edited report.json",
+            setup: Setup::Custom(|d| {
+                std::fs::create_dir_all(d.join("o")).expect("mkdir");
+                let r = serde_json::json!({ "rms_marker_error_pct": -1e300 });
+                std::fs::write(d.join("o/report.json"), r.to_string()).expect("write");
+            }),
+            args: &["report", "o"],
+            want: Want::Error(&["field `rms_marker_error_pct`", "-1e300"]),
         },
         Case {
             name: "a tape morph from a folder with no checkout (the built-in horse)",

@@ -236,7 +236,12 @@ pub fn run_report(a: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let file = a.dir.join("report.json");
     let bytes = crate::bounded::read(&file, crate::bounded::REPORT)
         .with_context(|| format!("cannot read {}", file.display()))?;
-    let r: MorphReport = serde_json::from_slice(&bytes)
+    let r: MorphReport = serde_json::from_slice::<serde_json::Value>(&bytes)
+        .map_err(anyhow::Error::from)
+        .and_then(|v| {
+            crate::report::check_numbers(&v).map_err(anyhow::Error::msg)?;
+            Ok(serde_json::from_value(v)?)
+        })
         .with_context(|| format!("{} is not a canter morph report", file.display()))?;
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&r)?)?;

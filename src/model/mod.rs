@@ -6,9 +6,11 @@
 
 mod anchor;
 mod muscle;
+mod validate;
 
 pub use anchor::Anchor;
 pub use muscle::{Attachment, Muscle, MuscleShape, MuscleSlice};
+pub use validate::{MODEL_REACH_M, validate};
 
 use crate::geometry::{MeshTopology, TriMesh};
 use glam::{DAffine3, DVec3};
