@@ -119,6 +119,18 @@ fn spoilt_horse(dir: &Path, spoil: fn(&mut canter::model::Canonical)) {
     pony_sheet(dir);
 }
 
+/// The canonical's 89 markers in a digitizer frame (turned, moved, millimetres), each
+/// passed through `f` first, as `m.csv`.
+fn marker_sheet(dir: &Path, f: fn(glam::DVec3) -> glam::DVec3) {
+    let q = glam::DQuat::from_euler(glam::EulerRot::YXZ, 0.6, 0.1, -0.05);
+    let mut text = String::from("id,x,y,z,unit\n");
+    for m in &crate::util::canonical().markers {
+        let p = (q * f(m.position) + glam::DVec3::new(0.2, 0.4, -1.0)) * 1000.0;
+        text.push_str(&format!("{},{:.2},{:.2},{:.2},mm\n", m.id, p.x, p.y, p.z));
+    }
+    std::fs::write(dir.join("m.csv"), text).expect("write");
+}
+
 const BUILD: &[&str] = &[
     "canonical",
     "build",
@@ -322,7 +334,15 @@ fn cases() -> Vec<Case> {
         Case {
             name: "a GLB whose segment parents form a cycle",
             setup: Setup::Custom(|d| spoilt_horse(d, |m| m.segments[0].parent = Some(3))),
-            args: &["morph", "--tape", "pony.csv", "--canonical", "h.glb", "--out", "o"],
+            args: &[
+                "morph",
+                "--tape",
+                "pony.csv",
+                "--canonical",
+                "h.glb",
+                "--out",
+                "o",
+            ],
             want: Want::Error(&["segment 0", "parents come before their children"]),
         },
         Case {
@@ -334,6 +354,48 @@ fn cases() -> Vec<Case> {
             }),
             args: &["report", "o"],
             want: Want::Error(&["field `rms_marker_error_pct`", "-1e300"]),
+        },
+        Case {
+            name: "89 collinear markers",
+            setup: Setup::Custom(|d| marker_sheet(d, |p| glam::DVec3::splat(p.z))),
+            args: &["morph", "--markers", "m.csv", "--out", "o"],
+            want: Want::Error(&["the markers are on a line"]),
+        },
+        Case {
+            name: "89 coplanar markers",
+            setup: Setup::Custom(|d| marker_sheet(d, |p| glam::DVec3::new(p.x, p.y, 0.0))),
+            args: &["morph", "--markers", "m.csv", "--out", "o"],
+            want: Want::Error(&["the markers are on a plane"]),
+        },
+        Case {
+            name: "a mirrored marker set",
+            setup: Setup::Custom(|d| marker_sheet(d, |p| glam::DVec3::new(-p.x, p.y, p.z))),
+            args: &["morph", "--markers", "m.csv", "--out", "o"],
+            want: Want::Error(&["a mirror image of a horse", "--mirror", "--swap-sides"]),
+        },
+        Case {
+            name: "a mirrored marker set, morphed with --mirror",
+            setup: Setup::Custom(|d| marker_sheet(d, |p| glam::DVec3::new(-p.x, p.y, p.z))),
+            args: &["morph", "--markers", "m.csv", "--mirror", "--out", "o"],
+            want: Want::Ok(&["wrote o/morphed.glb"]),
+        },
+        Case {
+            name: "every l_/r_ pair swapped",
+            setup: Setup::Custom(|d| {
+                marker_sheet(d, |p| p);
+                let text = std::fs::read_to_string(d.join("m.csv")).expect("read");
+                let swapped: String = text
+                    .lines()
+                    .map(|l| match l.get(..2) {
+                        Some("l_") => format!("r_{}\n", &l[2..]),
+                        Some("r_") => format!("l_{}\n", &l[2..]),
+                        _ => format!("{l}\n"),
+                    })
+                    .collect();
+                std::fs::write(d.join("m.csv"), swapped).expect("write");
+            }),
+            args: &["morph", "--markers", "m.csv", "--out", "o"],
+            want: Want::Error(&["a mirror image of a horse"]),
         },
         Case {
             name: "a tape morph from a folder with no checkout (the built-in horse)",

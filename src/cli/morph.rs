@@ -50,6 +50,14 @@ pub struct MorphArgs {
     /// markers, worse with a misplaced one).
     #[arg(long)]
     pub include_markers: bool,
+    /// Reflect the markers (x negated) before the morph: for a digitizer whose frame is
+    /// left-handed, which the morph refuses as a mirror image.
+    #[arg(long, requires = "markers")]
+    pub mirror: bool,
+    /// Exchange every l_ and r_ marker before the morph: for a set taken with left and
+    /// right swapped throughout, which the morph refuses as a mirror image.
+    #[arg(long, requires = "markers")]
+    pub swap_sides: bool,
 }
 
 impl MorphArgs {
@@ -66,6 +74,8 @@ impl MorphArgs {
             rbf_shape: 50.0,
             no_affine: false,
             include_markers: false,
+            mirror: false,
+            swap_sides: false,
         }
     }
 
@@ -138,7 +148,13 @@ pub fn morph_and_report(
 ) -> anyhow::Result<report::MorphRun> {
     if let Some(file) = &a.markers {
         let set = input::load_markers(file)?;
-        let pts: Vec<_> = set.iter().map(|(_, p)| p).collect();
+        let mut pts: Vec<_> = set.iter().map(|(_, p)| p).collect();
+        if a.mirror {
+            pts = crate::morph::set_shape::mirror(&pts);
+        }
+        if a.swap_sides {
+            pts = crate::morph::set_shape::swap_sides(&pts);
+        }
         report::morph_input(
             canonical,
             rbf,
