@@ -1,7 +1,7 @@
 //! Fuzz target for the digitizer's byte parsers: the HCI packet reader, the MUS and FASTRAK
 //! ASCII readers and the session-log parser. Any input must neither panic nor loop, and the
 //! packet reader must find a valid packet appended after the input.
-//! Run: `cd fuzz && cargo +nightly fuzz run parsers -- -max_total_time=60`.
+//! Run: `fuzz/run parsers 600`.
 #![no_main]
 
 use canter::digitizer::LengthUnit;
