@@ -47,9 +47,17 @@ const LIMIT: Duration = Duration::from_secs(60);
 /// Longest error output: a message quotes at most a line of the bad input.
 const MAX_STDERR: usize = 2000;
 
+/// The binary under test: this build, or another named by `CANTER_BIN` (to count how an
+/// older build fares on the same table).
+fn bin() -> std::path::PathBuf {
+    std::env::var_os("CANTER_BIN")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| env!("CARGO_BIN_EXE_canter").into())
+}
+
 fn run(dir: &Path, args: &[&str]) -> (Option<i32>, String, String, Duration) {
     let started = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_canter"))
+    let mut child = Command::new(bin())
         .args(args)
         .current_dir(dir)
         .stdin(Stdio::null())
@@ -412,38 +420,76 @@ fn cases() -> Vec<Case> {
     ]
 }
 
+/// How a case ended, against what it should have.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Outcome {
+    AsExpected,
+    Hang,
+    Panic,
+    /// Exit 0 where an error was due.
+    SilentlyWrong,
+    /// An error, but not the one due (or too long).
+    UnclearError,
+    /// Failed where it should have worked.
+    Refused,
+}
+
+fn judge(want: &Want, status: Option<i32>, out: &str, err: &str) -> (Outcome, String) {
+    match (want, status) {
+        (_, None) => (Outcome::Hang, "hung: killed".into()),
+        _ if err.contains("panicked") => (Outcome::Panic, format!("panicked: {err}")),
+        (Want::Error(needles), Some(1)) => {
+            let missing: Vec<_> = needles.iter().filter(|n| !err.contains(*n)).collect();
+            if !missing.is_empty() {
+                (
+                    Outcome::UnclearError,
+                    format!("error lacks {missing:?}: {err}"),
+                )
+            } else if err.len() > MAX_STDERR {
+                (
+                    Outcome::UnclearError,
+                    format!("error of {} bytes", err.len()),
+                )
+            } else {
+                (Outcome::AsExpected, String::new())
+            }
+        }
+        (Want::Error(_), Some(0)) => (Outcome::SilentlyWrong, format!("exit 0: {out}")),
+        (Want::Ok(needles), Some(0)) => {
+            let both = format!("{out}{err}");
+            let missing: Vec<_> = needles.iter().filter(|n| !both.contains(*n)).collect();
+            if missing.is_empty() {
+                (Outcome::AsExpected, String::new())
+            } else {
+                (
+                    Outcome::Refused,
+                    format!("output lacks {missing:?}: {both}"),
+                )
+            }
+        }
+        (Want::Ok(_), Some(code)) => (Outcome::Refused, format!("exit status {code}: {err}")),
+        (Want::Error(_), Some(code)) => {
+            (Outcome::UnclearError, format!("exit status {code}: {err}"))
+        }
+    }
+}
+
 #[test]
 fn every_bad_input_ends_in_its_expected_outcome() {
     let mut failures = Vec::new();
+    let mut tally = std::collections::BTreeMap::new();
     let cases = cases();
     for case in &cases {
         let dir = tempdir();
         case.setup.apply(dir.path());
         let (status, out, err, took) = run(dir.path(), case.args);
-        let problem = match (&case.want, status) {
-            (_, None) => Some(format!("hung: killed after {took:?}")),
-            _ if err.contains("panicked") => Some(format!("panicked: {err}")),
-            (Want::Error(needles), Some(1)) => {
-                let missing: Vec<_> = needles.iter().filter(|n| !err.contains(*n)).collect();
-                if !missing.is_empty() {
-                    Some(format!("error lacks {missing:?}: {err}"))
-                } else if err.len() > MAX_STDERR {
-                    Some(format!("error of {} bytes", err.len()))
-                } else {
-                    None
-                }
-            }
-            (Want::Ok(needles), Some(0)) => {
-                let both = format!("{out}{err}");
-                let missing: Vec<_> = needles.iter().filter(|n| !both.contains(*n)).collect();
-                (!missing.is_empty()).then(|| format!("output lacks {missing:?}: {both}"))
-            }
-            (_, Some(code)) => Some(format!("exit status {code}: {err}")),
-        };
-        if let Some(p) = problem {
-            failures.push(format!("{}: {p}", case.name));
+        let (outcome, why) = judge(&case.want, status, &out, &err);
+        *tally.entry(outcome).or_insert(0) += 1;
+        if outcome != Outcome::AsExpected {
+            failures.push(format!("{}: {outcome:?} after {took:?}: {why}", case.name));
         }
     }
+    eprintln!("bad-input table, {} cases: {tally:?}", cases.len());
     assert!(
         failures.is_empty(),
         "{} of {} cases failed:\n{}",
@@ -451,7 +497,6 @@ fn every_bad_input_ends_in_its_expected_outcome() {
         cases.len(),
         failures.join("\n")
     );
-    eprintln!("bad-input table: {} cases, all as expected", cases.len());
 }
 
 /// The names in `dir`, sorted.

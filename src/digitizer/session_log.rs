@@ -219,7 +219,10 @@ fn parse_time(s: &str) -> Option<u64> {
     if frac.len() != 6 || !frac.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
-    Some(secs.parse::<u64>().ok()? * 1_000_000 + frac.parse::<u64>().ok()?)
+    secs.parse::<u64>()
+        .ok()?
+        .checked_mul(1_000_000)?
+        .checked_add(frac.parse::<u64>().ok()?)
 }
 
 fn parse_event(body: &str) -> Option<Event> {
@@ -622,6 +625,14 @@ pub fn replay(log: SessionLog, name: &str) -> Result<Replay, LogError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by the `parsers` fuzz target: a time of 20 digits overflowed its microseconds.
+    #[test]
+    fn a_time_past_u64_microseconds_is_a_bad_line_not_an_overflow() {
+        assert_eq!(parse_time("18446744073709.551615"), Some(u64::MAX));
+        assert_eq!(parse_time("18446744073710.000000"), None);
+        assert_eq!(parse_time("00000000000175997313204357402.311669"), None);
+    }
 
     #[test]
     fn lines_round_trip() {

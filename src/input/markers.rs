@@ -377,6 +377,18 @@ mod tests {
         );
     }
 
+    /// Found by the `sheets` fuzz target: a quoted header field spanning many lines was
+    /// quoted whole in the error.
+    #[test]
+    fn a_huge_quoted_header_field_is_quoted_to_a_line() {
+        let text = format!("id,\"x{}\",y,z,unit\n", "\nwithers,1,2,3,mm".repeat(200));
+        let msg = parse(&text).unwrap_err().to_string();
+        assert!(msg.len() < 300, "{} bytes: {msg}", msg.len());
+        assert!(
+            msg.contains("unexpected column `x… (3401 characters)`"),
+            "{msg}"
+        );
+    }
     #[test]
     fn require_names_exactly_the_missing_markers() {
         let m = parse("id,x,y,z,unit\nwithers,1,2,3,mm\npoll,1,2,3,mm\n").unwrap();

@@ -797,7 +797,8 @@ fn header_positions(
             return Err(InputError::Header {
                 at: at(i + 1, "header"),
                 message: format!(
-                    "unexpected column `{name}`; expected the header {}{looks_like}",
+                    "unexpected column `{}`; expected the header {}{looks_like}",
+                    crate::clip::line(name),
                     kind.header()
                 ),
             });
