@@ -13,6 +13,8 @@ enum Want {
     Error(&'static [&'static str]),
     /// Exit status 0 and every string in stdout or stderr.
     Ok(&'static [&'static str]),
+    /// Exit status 2 (a command-line usage error) and every string in stderr.
+    Usage(&'static [&'static str]),
 }
 
 /// How a case prepares its folder.
@@ -406,6 +408,68 @@ fn cases() -> Vec<Case> {
             want: Want::Error(&["a mirror image of a horse"]),
         },
         Case {
+            name: "a render of 100000 pixels",
+            setup: Setup::Custom(horse),
+            args: &["render", "h.glb", "--width", "100000", "--out", "x.png"],
+            want: Want::Error(&["--width 100000: give 16 to 8192 pixels"]),
+        },
+        Case {
+            name: "an emulated arm dwelling forever",
+            setup: Setup::Nothing,
+            args: &["digitizer", "emulate", "--pty", "--dwell", "inf"],
+            want: Want::Usage(&["--dwell", "outside 0.2 to 3600 s"]),
+        },
+        Case {
+            name: "a synthetic horse a billion times its size",
+            setup: Setup::Nothing,
+            args: &["synth", "--preset", "pony", "--scale", "1e9", "--out", "s"],
+            want: Want::Error(&["--scale 1000000000"]),
+        },
+        Case {
+            name: "a tape value of 1e308",
+            setup: Setup::Custom(|d| {
+                std::fs::write(d.join("t.csv"), "id,value,unit\nheart_girth,1e308,cm\n")
+                    .expect("write")
+            }),
+            args: &["morph", "--tape", "t.csv", "--out", "o"],
+            want: Want::Error(&["t.csv:2:2", "heart_girth"]),
+        },
+        Case {
+            name: "a marker coordinate of nan",
+            setup: Setup::Custom(|d| {
+                std::fs::write(d.join("m.csv"), "id,x,y,z,unit\nwithers,nan,1,2,mm\n")
+                    .expect("write")
+            }),
+            args: &["morph", "--markers", "m.csv", "--out", "o"],
+            want: Want::Error(&["m.csv:2:2", "not a finite number"]),
+        },
+        Case {
+            name: "a GLB cut in half",
+            setup: Setup::Custom(|d| {
+                let b = std::fs::read(root().join("canonical/horse.glb")).expect("read");
+                std::fs::write(d.join("h.glb"), &b[..b.len() / 2]).expect("write");
+            }),
+            args: &["canonical", "info", "h.glb"],
+            want: Want::Error(&["cannot load h.glb"]),
+        },
+        Case {
+            name: "a PNG given as the model",
+            setup: Setup::Custom(|d| {
+                std::fs::copy(root().join("docs/images/skin-side.png"), d.join("h.glb"))
+                    .expect("copy");
+            }),
+            args: &["export", "h.glb", "--format", "obj", "--out", "h.obj"],
+            want: Want::Error(&["cannot load h.glb", "not a valid GLB"]),
+        },
+        Case {
+            name: "a session log of garbage",
+            setup: Setup::Custom(|d| {
+                std::fs::write(d.join("s.log"), "hello\n\x01\x02 nothing\n").expect("write")
+            }),
+            args: &["replay", "s.log"],
+            want: Want::Error(&["s.log"]),
+        },
+        Case {
             name: "a tape morph from a folder with no checkout (the built-in horse)",
             setup: Setup::Custom(pony_sheet),
             args: &["morph", "--tape", "pony.csv", "--out", "o"],
@@ -438,7 +502,7 @@ fn judge(want: &Want, status: Option<i32>, out: &str, err: &str) -> (Outcome, St
     match (want, status) {
         (_, None) => (Outcome::Hang, "hung: killed".into()),
         _ if err.contains("panicked") => (Outcome::Panic, format!("panicked: {err}")),
-        (Want::Error(needles), Some(1)) => {
+        (Want::Error(needles), Some(1)) | (Want::Usage(needles), Some(2)) => {
             let missing: Vec<_> = needles.iter().filter(|n| !err.contains(*n)).collect();
             if !missing.is_empty() {
                 (
@@ -454,7 +518,9 @@ fn judge(want: &Want, status: Option<i32>, out: &str, err: &str) -> (Outcome, St
                 (Outcome::AsExpected, String::new())
             }
         }
-        (Want::Error(_), Some(0)) => (Outcome::SilentlyWrong, format!("exit 0: {out}")),
+        (Want::Error(_) | Want::Usage(_), Some(0)) => {
+            (Outcome::SilentlyWrong, format!("exit 0: {out}"))
+        }
         (Want::Ok(needles), Some(0)) => {
             let both = format!("{out}{err}");
             let missing: Vec<_> = needles.iter().filter(|n| !both.contains(*n)).collect();
@@ -468,7 +534,7 @@ fn judge(want: &Want, status: Option<i32>, out: &str, err: &str) -> (Outcome, St
             }
         }
         (Want::Ok(_), Some(code)) => (Outcome::Refused, format!("exit status {code}: {err}")),
-        (Want::Error(_), Some(code)) => {
+        (Want::Error(_) | Want::Usage(_), Some(code)) => {
             (Outcome::UnclearError, format!("exit status {code}: {err}"))
         }
     }

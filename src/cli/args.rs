@@ -4,6 +4,26 @@
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
+/// A parser for a number argument: finite and from `lo` to `hi` (`unit` names it in the
+/// error), for clap's `value_parser`.
+pub fn within(
+    lo: f64,
+    hi: f64,
+    unit: &'static str,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{}` is not a number", crate::clip::line(s)))?;
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{v} is outside {lo} to {hi}{unit}"))
+        }
+    }
+}
+
 /// canter: anatomically layered, animatable 3D horses from a handful of measurements.
 #[derive(Parser, Debug)]
 #[command(name = "canter", version, about, long_about = None)]

@@ -55,13 +55,13 @@ pub struct CaptureArgs {
     pub emulate_target: Option<PathBuf>,
     /// Scale of the emulated horse: 0.111 for the paper's 1:9 model, 1 for a live animal
     /// (beyond one arm position: re-basing).
-    #[arg(long, default_value_t = 1.0 / 9.0)]
+    #[arg(long, default_value_t = 1.0 / 9.0, value_parser = super::args::within(0.02, 5.0, ""))]
     pub emulate_scale: f64,
     /// A recorded serial session (serial.log or protocols/sessions/*.log), played back.
     #[arg(long)]
     pub replay: Option<PathBuf>,
     /// How much faster than recorded to play `--replay`.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::args::within(0.01, 1000.0, "x"))]
     pub speed: f64,
     /// Coordinates typed per marker: `x y z [unit]` (default mm).
     #[arg(long)]

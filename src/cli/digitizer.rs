@@ -85,10 +85,10 @@ pub struct EmulateArgs {
     #[arg(long)]
     pub targets: Option<PathBuf>,
     /// Scale applied to the targets.
-    #[arg(long, default_value_t = 1.0 / 9.0)]
+    #[arg(long, default_value_t = 1.0 / 9.0, value_parser = super::args::within(0.02, 5.0, ""))]
     pub scale: f64,
     /// Seconds spent at each target.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::args::within(0.2, 3600.0, " s"))]
     pub dwell: f64,
     /// Start with a session left open (microscribe-hci.md §6 pitfall 5).
     #[arg(long)]
@@ -122,7 +122,7 @@ pub struct AsciiArgs {
     #[arg(long, default_value_t = 115200, value_parser = parse_baud)]
     pub baud: u32,
     /// Stop reading a serial port after this many seconds of silence.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = super::args::within(0.1, 86400.0, " s"))]
     pub idle_s: f64,
     /// Print JSON: {"points": [...], "errors": [...]}.
     #[arg(long)]
@@ -137,10 +137,10 @@ pub struct RecordDemoArgs {
     #[arg(long)]
     pub targets: PathBuf,
     /// Model scale (0.111 = 1:9).
-    #[arg(long, default_value_t = 1.0 / 9.0)]
+    #[arg(long, default_value_t = 1.0 / 9.0, value_parser = super::args::within(0.02, 5.0, ""))]
     pub scale: f64,
     /// Extra width scale for draft proportions.
-    #[arg(long, default_value_t = 1.15)]
+    #[arg(long, default_value_t = 1.15, value_parser = super::args::within(0.5, 2.0, ""))]
     pub width_scale: f64,
     /// Output directory (protocols/sessions).
     #[arg(long)]

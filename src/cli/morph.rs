@@ -276,13 +276,13 @@ pub fn run_synth(a: &SynthArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         .map_err(anyhow::Error::msg)
         .context("--preset")?;
     anyhow::ensure!(
-        a.scale > 0.0 && a.scale.is_finite(),
-        "--scale must be a positive number, got {}",
+        a.scale.is_finite() && (0.02..=5.0).contains(&a.scale),
+        "--scale {}: give a model scale from 0.02 (1:50) to 5",
         a.scale
     );
     anyhow::ensure!(
-        a.noise_mm >= 0.0 && a.noise_mm.is_finite(),
-        "--noise-mm must be zero or more, got {}",
+        a.noise_mm.is_finite() && (0.0..=500.0).contains(&a.noise_mm),
+        "--noise-mm {}: give 0 to 500 mm",
         a.noise_mm
     );
     let canonical = paths::canonical_model(a.canonical.as_deref()).load_model()?;

@@ -10,6 +10,13 @@ use std::io::Write;
 /// Renders one view of a model file to a PNG.
 pub fn run(a: &RenderArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     paths::refuse_stdout(&a.out)?;
+    let max = crate::render::MAX_DIMENSION;
+    for (name, v) in [("--width", a.width), ("--height", a.height)] {
+        anyhow::ensure!(
+            (16..=max).contains(&v),
+            "{name} {v}: give 16 to {max} pixels"
+        );
+    }
     let view: View = a.view.parse().context("--view")?;
     let mut layers = crate::scene::parse_layers(&a.layers)
         .map_err(anyhow::Error::msg)
