@@ -23,6 +23,25 @@ pub fn line(text: &str) -> Cow<'_, str> {
     }
 }
 
+/// The longest line of a message built around user input (a parser's report that quotes
+/// the line it failed on).
+pub const MESSAGE_LINE_MAX: usize = 200;
+
+/// `text` with every line longer than [`MESSAGE_LINE_MAX`] characters cut, with `…`.
+pub fn message(text: &str) -> Cow<'_, str> {
+    if text.lines().all(|l| l.len() <= MESSAGE_LINE_MAX) {
+        return Cow::Borrowed(text);
+    }
+    let lines: Vec<String> = text
+        .split('\n')
+        .map(|l| match l.char_indices().nth(MESSAGE_LINE_MAX) {
+            Some((at, _)) => format!("{}…", &l[..at]),
+            None => l.to_string(),
+        })
+        .collect();
+    Cow::Owned(lines.join("\n"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -470,6 +470,15 @@ fn cases() -> Vec<Case> {
             want: Want::Error(&["s.log"]),
         },
         Case {
+            name: "spec: a parent named with 200000 characters",
+            setup: Setup::Custom(|d| {
+                let name = format!("parent = \"{}\"", "q".repeat(200_000));
+                spec_with(d, "skeleton.toml", "parent = \"l1\"", &name)
+            }),
+            args: BUILD,
+            want: Want::Error(&["skeleton.toml:24: field `parent`", "(200000 characters)"]),
+        },
+        Case {
             name: "a tape morph from a folder with no checkout (the built-in horse)",
             setup: Setup::Custom(pony_sheet),
             args: &["morph", "--tape", "pony.csv", "--out", "o"],

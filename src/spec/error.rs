@@ -42,7 +42,7 @@ pub enum SpecError {
         source: std::io::Error,
     },
     /// Not valid TOML, or a value of the wrong type (e.g. a malformed number).
-    #[error("{at}: {message}")]
+    #[error("{at}: {}", crate::clip::message(message))]
     Syntax {
         /// Where.
         at: SpecLocation,
@@ -50,7 +50,10 @@ pub enum SpecError {
         message: String,
     },
     /// Two parts share a name. Rename one of them.
-    #[error("{at}: duplicate name `{name}` (first defined on line {first_line})")]
+    #[error(
+        "{at}: duplicate name `{}` (first defined on line {first_line})",
+        crate::clip::line(name)
+    )]
     Duplicate {
         /// Where the second definition is.
         at: SpecLocation,
@@ -60,7 +63,11 @@ pub enum SpecError {
         first_line: usize,
     },
     /// A reference to a segment, muscle or zone that the spec does not define.
-    #[error("{at}: `{name}` is not a defined {kind}{hint}")]
+    #[error(
+        "{at}: `{}` is not a defined {kind}{}",
+        crate::clip::line(name),
+        crate::clip::message(hint)
+    )]
     Unknown {
         /// Where the reference is.
         at: SpecLocation,
@@ -72,7 +79,11 @@ pub enum SpecError {
         hint: String,
     },
     /// A marker id that is not in the marker protocol (protocols/markers.csv).
-    #[error("{at}: marker id `{id}` is not in the marker protocol{hint}")]
+    #[error(
+        "{at}: marker id `{}` is not in the marker protocol{}",
+        crate::clip::line(id),
+        crate::clip::message(hint)
+    )]
     UnknownMarker {
         /// Where.
         at: SpecLocation,
@@ -96,7 +107,7 @@ pub enum SpecError {
         message: String,
     },
     /// A value that parses but cannot be used (zero length, negative radius, ...).
-    #[error("{at}: {message}")]
+    #[error("{at}: {}", crate::clip::message(message))]
     Invalid {
         /// Where.
         at: SpecLocation,
