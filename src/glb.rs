@@ -815,6 +815,21 @@ fn read_mesh(
         .primitives()
         .next()
         .ok_or_else(|| GlbError::Data(format!("mesh {index} has no primitive")))?;
+    // The gltf crate's readers assume the accessor types the specification allows (and
+    // panic on others); a damaged file is refused here first.
+    use gltf::accessor::{DataType, Dimensions};
+    let position_ok = prim
+        .get(&gltf::Semantic::Positions)
+        .is_none_or(|a| a.data_type() == DataType::F32 && a.dimensions() == Dimensions::Vec3);
+    let indices_ok = prim.indices().is_none_or(|a| {
+        matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32)
+            && a.dimensions() == Dimensions::Scalar
+    });
+    if !position_ok || !indices_ok {
+        return Err(GlbError::Data(format!(
+            "mesh {index} has positions or indices of a type glTF does not allow"
+        )));
+    }
     let reader = prim.reader(|_| Some(blob));
     let positions: Vec<DVec3> = reader
         .read_positions()
@@ -923,6 +938,32 @@ pub(crate) fn test_canonical() -> &'static Canonical {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by the `glb` fuzz target: an index accessor of floats reached the gltf
+    /// crate's `unreachable!`.
+    #[test]
+    fn an_index_accessor_of_floats_is_an_error() {
+        let bytes = write(test_canonical()).unwrap();
+        let mut g = gltf::Gltf::from_slice(&bytes).unwrap();
+        let mut json = g.document.into_json();
+        let skin = json.meshes[0].primitives[0].indices.unwrap().value();
+        json.accessors[skin].component_type = gltf::json::validation::Checked::Valid(
+            gltf::json::accessor::GenericComponentType(gltf::json::accessor::ComponentType::F32),
+        );
+        let text = gltf::json::serialize::to_vec(&json).unwrap();
+        let blob = g.blob.take().unwrap();
+        let glb = gltf::binary::Glb {
+            header: gltf::binary::Header {
+                magic: *b"glTF",
+                version: 2,
+                length: 0,
+            },
+            json: std::borrow::Cow::Owned(text),
+            bin: Some(std::borrow::Cow::Owned(blob)),
+        };
+        let e = read(&glb.to_vec().unwrap()).unwrap_err();
+        assert!(e.to_string().contains("a type glTF does not allow"), "{e}");
+    }
 
     #[test]
     fn a_clip_that_does_not_fit_the_model_is_an_error_not_a_broken_file() {
