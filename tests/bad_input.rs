@@ -67,19 +67,29 @@ fn run(dir: &Path, args: &[&str]) -> (Option<i32>, String, String, Duration) {
         .stderr(Stdio::piped())
         .spawn()
         .expect("run canter");
-    let (mut out, mut err) = (child.stdout.take(), child.stderr.take());
-    let reader = std::thread::spawn(move || {
-        let mut o = Vec::new();
-        let mut e = Vec::new();
-        use std::io::Read;
-        if let Some(s) = out.as_mut() {
-            let _ = s.read_to_end(&mut o);
-        }
-        if let Some(s) = err.as_mut() {
-            let _ = s.read_to_end(&mut e);
-        }
-        (o, e)
-    });
+    // One reader per pipe: a child that fills one while the other is read must not stall.
+    let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut bytes);
+            }
+            bytes
+        })
+    };
+    use std::io::Read;
+    let out = drain(
+        child
+            .stdout
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let err = drain(
+        child
+            .stderr
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
     let status = loop {
         if let Some(s) = child.try_wait().expect("wait") {
             break s.code();
@@ -91,7 +101,7 @@ fn run(dir: &Path, args: &[&str]) -> (Option<i32>, String, String, Duration) {
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    let (o, e) = reader.join().expect("reader");
+    let (o, e) = (out.join().expect("stdout"), err.join().expect("stderr"));
     (
         status,
         String::from_utf8_lossy(&o).into_owned(),
