@@ -859,11 +859,35 @@ fn read_mesh(
     Ok((TriMesh::new(positions, triangles), extra))
 }
 
+/// Every accessor a mesh primitive names exists: the gltf crate's validation indexes the
+/// POSITION accessor before checking it (and panics on a file that names one past the end).
+fn accessors_in_range(json: &gltf::json::Root) -> Result<(), GlbError> {
+    let n = json.accessors.len();
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for p in &mesh.primitives {
+            let named = p
+                .attributes
+                .values()
+                .map(|a| a.value())
+                .chain(p.indices.map(|a| a.value()));
+            if let Some(a) = named.into_iter().find(|&a| a >= n) {
+                return Err(GlbError::Data(format!(
+                    "mesh {m} names accessor {a} of {n}"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Decodes a model written by [`write`].
 pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
-    let gltf = gltf::Gltf::from_slice(bytes)?;
-    let blob = gltf.blob.as_deref().unwrap_or(&[]);
-    let doc = &gltf.document;
+    let raw = gltf::Gltf::from_slice_without_validation(bytes)?;
+    let json = raw.document.into_json();
+    accessors_in_range(&json)?;
+    let document = gltf::Document::from_json(json)?;
+    let blob = raw.blob.as_deref().unwrap_or(&[]);
+    let doc = &document;
     let raw = doc.as_json().extras.as_ref().ok_or(GlbError::NotCanter)?;
     let version = serde_json::from_str::<ExtrasIn<Version>>(raw.get())?
         .canter
@@ -939,29 +963,52 @@ pub(crate) fn test_canonical() -> &'static Canonical {
 mod tests {
     use super::*;
 
-    /// Found by the `glb` fuzz target: an index accessor of floats reached the gltf
-    /// crate's `unreachable!`.
-    #[test]
-    fn an_index_accessor_of_floats_is_an_error() {
+    /// The canonical written, its JSON changed by `edit`, packed again as a GLB.
+    fn repacked(edit: impl FnOnce(&mut gltf::json::Root)) -> Vec<u8> {
         let bytes = write(test_canonical()).unwrap();
         let mut g = gltf::Gltf::from_slice(&bytes).unwrap();
-        let mut json = g.document.into_json();
-        let skin = json.meshes[0].primitives[0].indices.unwrap().value();
-        json.accessors[skin].component_type = gltf::json::validation::Checked::Valid(
-            gltf::json::accessor::GenericComponentType(gltf::json::accessor::ComponentType::F32),
-        );
-        let text = gltf::json::serialize::to_vec(&json).unwrap();
         let blob = g.blob.take().unwrap();
-        let glb = gltf::binary::Glb {
+        let mut json = g.document.into_json();
+        edit(&mut json);
+        gltf::binary::Glb {
             header: gltf::binary::Header {
                 magic: *b"glTF",
                 version: 2,
                 length: 0,
             },
-            json: std::borrow::Cow::Owned(text),
+            json: std::borrow::Cow::Owned(gltf::json::serialize::to_vec(&json).unwrap()),
             bin: Some(std::borrow::Cow::Owned(blob)),
-        };
-        let e = read(&glb.to_vec().unwrap()).unwrap_err();
+        }
+        .to_vec()
+        .unwrap()
+    }
+
+    /// Found by the `glb` fuzz target: a POSITION accessor past the end of the table
+    /// panicked inside the gltf crate's own validation.
+    #[test]
+    fn a_position_accessor_past_the_table_is_an_error() {
+        let glb = repacked(|json| {
+            let n = json.accessors.len() as u32;
+            for v in json.meshes[0].primitives[0].attributes.values_mut() {
+                *v = gltf::json::Index::new(n);
+            }
+        });
+        let e = read(&glb).unwrap_err();
+        assert!(e.to_string().contains("names accessor"), "{e}");
+    }
+
+    /// Found by the `glb` fuzz target: an index accessor of floats reached the gltf
+    /// crate's `unreachable!`.
+    #[test]
+    fn an_index_accessor_of_floats_is_an_error() {
+        let glb = repacked(|json| {
+            let skin = json.meshes[0].primitives[0].indices.unwrap().value();
+            json.accessors[skin].component_type =
+                gltf::json::validation::Checked::Valid(gltf::json::accessor::GenericComponentType(
+                    gltf::json::accessor::ComponentType::F32,
+                ));
+        });
+        let e = read(&glb).unwrap_err();
         assert!(e.to_string().contains("a type glTF does not allow"), "{e}");
     }
 

@@ -293,9 +293,14 @@ fn cases() -> Vec<Case> {
             want: Want::Error(&["t.csv:2:1", "characters)"]),
         },
         Case {
+            // Through a link of its own, so that a build which replaces devices (as older
+            // ones did) replaces the link and not the machine's /dev/full.
             name: "export onto a device",
-            setup: Setup::Custom(horse),
-            args: &["export", "h.glb", "--format", "obj", "--out", "/dev/full"],
+            setup: Setup::Custom(|d| {
+                horse(d);
+                std::os::unix::fs::symlink("/dev/full", d.join("dev")).expect("link");
+            }),
+            args: &["export", "h.glb", "--format", "obj", "--out", "dev"],
             want: Want::Error(&["/dev/full is a device, not a file"]),
         },
         Case {
