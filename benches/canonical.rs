@@ -29,6 +29,10 @@ fn load(c: &mut Criterion) {
     g.bench_function("load_glb", |b| {
         b.iter(|| canter::glb::read(&bytes).expect("load"))
     });
+    g.bench_function("validate", |b| {
+        let m = canter::glb::read(&bytes).expect("load");
+        b.iter(|| canter::model::validate(&m).expect("valid"))
+    });
     g.bench_function("write_glb", |b| {
         let m = canter::glb::read(&bytes).expect("load");
         b.iter(|| canter::glb::write(&m).expect("write"))

@@ -882,6 +882,19 @@ fn accessors_in_range(json: &gltf::json::Root) -> Result<(), GlbError> {
 
 /// Decodes a model written by [`write`].
 pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
+    // A binary header whose length is under its own 12 bytes makes the gltf crate subtract
+    // past zero; refused here first.
+    if let Some(len) = bytes.get(8..12)
+        && bytes.starts_with(b"glTF")
+    {
+        let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
+        if !(12..=bytes.len()).contains(&len) {
+            return Err(GlbError::Data(format!(
+                "the GLB header gives a length of {len} bytes for a file of {}",
+                bytes.len()
+            )));
+        }
+    }
     let raw = gltf::Gltf::from_slice_without_validation(bytes)?;
     let json = raw.document.into_json();
     accessors_in_range(&json)?;
@@ -981,6 +994,16 @@ mod tests {
         }
         .to_vec()
         .unwrap()
+    }
+
+    /// Found by the `glb` fuzz target: a header length under 12 bytes overflowed the
+    /// gltf crate's subtraction.
+    #[test]
+    fn a_header_length_shorter_than_the_header_is_an_error() {
+        let mut glb = write(test_canonical()).unwrap();
+        glb[8..12].copy_from_slice(&11u32.to_le_bytes());
+        let e = read(&glb).unwrap_err();
+        assert!(e.to_string().contains("length of 11 bytes"), "{e}");
     }
 
     /// Found by the `glb` fuzz target: a POSITION accessor past the end of the table

@@ -641,3 +641,74 @@ fn a_morph_that_cannot_finish_leaves_the_previous_set_and_no_temporary_file() {
         );
     }
 }
+
+/// The first `key = number` (or `key = [number, …]`) line of each field of each spec file:
+/// (file, 1-based line, the line's text).
+fn spec_number_lines() -> Vec<(String, usize, String, String)> {
+    let mut seen: Vec<(String, usize, String, String)> = Vec::new();
+    let dir = root().join("canonical/horse");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("spec dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".toml"))
+        .collect();
+    files.sort();
+    for f in files {
+        let text = std::fs::read_to_string(dir.join(&f)).expect("read");
+        for (k, line) in text.lines().enumerate() {
+            let Some((key, value)) = line.split_once(" = ") else {
+                continue;
+            };
+            let key = key.trim();
+            let number = value.trim_start_matches('[').trim();
+            let is_key =
+                !key.is_empty() && key.bytes().all(|b| b.is_ascii_lowercase() || b == b'_');
+            let is_number = number.starts_with(|c: char| c.is_ascii_digit() || c == '-');
+            if is_key && is_number && !seen.iter().any(|(g, _, h, _)| *g == f && h == key) {
+                seen.push((f.clone(), k + 1, key.to_string(), line.to_string()));
+            }
+        }
+    }
+    seen
+}
+
+#[test]
+fn every_spec_number_out_of_range_is_refused_naming_its_file_line_and_field() {
+    let fields = spec_number_lines();
+    assert!(fields.len() >= 25, "{} fields", fields.len());
+    let mut failures = Vec::new();
+    let mut n = 0;
+    for (file, line, key, text) in &fields {
+        for bad in ["nan", "inf", "-1e300", "1e300"] {
+            n += 1;
+            let tmp = tempdir();
+            let d = tmp.path();
+            // The value, or an array's first element, replaced.
+            let (head, value) = text.split_once(" = ").expect("a field");
+            let new = match value.strip_prefix('[') {
+                Some(rest) => {
+                    let tail = rest.split_once(',').map_or("]", |(_, t)| t);
+                    format!("{head} = [{bad},{tail}")
+                }
+                None => format!("{head} = {bad}"),
+            };
+            spec_with(d, file, text, &new);
+            let (status, out, err, _) = run(d, BUILD);
+            let want = format!("{file}:{line}: field `{key}`");
+            let (outcome, why) = judge(&Want::Error(&[]), status, &out, &err);
+            if outcome != Outcome::AsExpected || !err.contains(&want) {
+                failures.push(format!("{file} {key} = {bad}: {outcome:?} {why} {err}"));
+            }
+        }
+    }
+    eprintln!(
+        "spec numbers: {n} cases ({} fields × 4 values)",
+        fields.len()
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of {n} failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
