@@ -36,7 +36,9 @@ fn python_or_skip() -> Option<PathBuf> {
     match bpy_python() {
         Ok(p) => Some(p),
         Err(reason) => {
-            eprintln!("SKIPPED: bpy is not installed (run tests/blender/setup.sh): {reason}");
+            crate::util::missing_tool(&format!(
+                "bpy is not installed (run tests/blender/setup.sh): {reason}"
+            ));
             None
         }
     }

@@ -15,7 +15,7 @@ struct Tmux {
 impl Tmux {
     fn start(name: &str, dir: &Path, cmd: &str) -> Option<Tmux> {
         if Command::new("tmux").arg("-V").output().is_err() {
-            eprintln!("tmux is not installed: .ci/run installs it; skipping {name}");
+            missing_tool(&format!("tmux is not installed; {name} needs it"));
             return None;
         }
         let socket = format!("canter-test-{name}-{}", std::process::id());

@@ -76,3 +76,13 @@ pub fn rbf() -> &'static canter::morph::skin::SkinRbf {
     static R: std::sync::OnceLock<SkinRbf> = std::sync::OnceLock::new();
     R.get_or_init(|| SkinRbf::new(canonical(), SkinOptions::paper(canonical())).expect("rbf"))
 }
+
+/// Reports a tool a test needs and does not find: visibly skipped on a developer's machine,
+/// a failure under CI (`CI=true`), where .ci/run installs every tool.
+pub fn missing_tool(why: &str) {
+    assert!(
+        std::env::var("CI").map_or(true, |v| v != "true"),
+        "{why} (under CI=true a missing tool is a failure: .ci/run installs it)"
+    );
+    eprintln!("SKIPPED: {why}");
+}
