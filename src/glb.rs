@@ -966,10 +966,7 @@ fn check(m: &Canonical) -> Result<(), GlbError> {
 #[cfg(test)]
 pub(crate) fn test_canonical() -> &'static Canonical {
     static MODEL: std::sync::OnceLock<Canonical> = std::sync::OnceLock::new();
-    MODEL.get_or_init(|| {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb");
-        read(&std::fs::read(path).expect("artifact")).expect("model")
-    })
+    MODEL.get_or_init(|| read(crate::bundled::CANONICAL_GLB).expect("model"))
 }
 
 #[cfg(test)]

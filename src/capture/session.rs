@@ -101,15 +101,6 @@ impl Session {
         }
     }
 
-    /// The session that `entries` describe.
-    pub fn replay(mode: Mode, entries: &[Entry]) -> Session {
-        let mut s = Session::new(mode);
-        for e in entries {
-            s.apply(e);
-        }
-        s
-    }
-
     /// The session that a journal's `lines` describe, each entry checked as if it had just
     /// been made ([`Session::check`]); stops at the first line that is not an entry or
     /// fails its check.
@@ -218,11 +209,7 @@ impl Session {
                 for m in markers {
                     known(m, Mode::Markers)?;
                 }
-                let m = DMat3::from_cols_array_2d(&[
-                    [transform[0][0], transform[1][0], transform[2][0]],
-                    [transform[0][1], transform[1][1], transform[2][1]],
-                    [transform[0][2], transform[1][2], transform[2][2]],
-                ]);
+                let m = linear_part(transform);
                 let rigid = transform.iter().flatten().all(|v| v.is_finite())
                     && (m.transpose() * m).abs_diff_eq(DMat3::IDENTITY, 1e-6)
                     && m.determinant() > 0.0
@@ -421,12 +408,17 @@ fn to_rows(f: &Similarity) -> [[f64; 4]; 3] {
     ]
 }
 
-fn from_rows(r: &[[f64; 4]; 3]) -> Similarity {
-    let m = DMat3::from_cols(
+/// The 3×3 part of rows [R | t].
+fn linear_part(r: &[[f64; 4]; 3]) -> DMat3 {
+    DMat3::from_cols(
         DVec3::new(r[0][0], r[1][0], r[2][0]),
         DVec3::new(r[0][1], r[1][1], r[2][1]),
         DVec3::new(r[0][2], r[1][2], r[2][2]),
-    );
+    )
+}
+
+fn from_rows(r: &[[f64; 4]; 3]) -> Similarity {
+    let m = linear_part(r);
     let scale = m.determinant().abs().cbrt().max(1e-12);
     Similarity {
         rotation: DQuat::from_mat3(&(m / scale)).normalize(),
@@ -475,7 +467,14 @@ mod tests {
         });
         // The next to do after the retaken first is the first never taken (3).
         assert_eq!(s.current, 3);
-        assert_eq!(Session::replay(Mode::Markers, &log), s);
+        // The journal of those entries, written and read back, resumes to the same state.
+        let text: String = log
+            .iter()
+            .map(|e| serde_json::to_string(e).unwrap() + "\n")
+            .collect();
+        let r = Session::resume(Mode::Markers, &super::super::journal::parse(&text));
+        assert_eq!((r.used, r.refused), (log.len(), None));
+        assert_eq!(r.session, s);
     }
 
     #[test]

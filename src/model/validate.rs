@@ -194,7 +194,7 @@ mod tests {
 
     #[test]
     fn the_bundled_horse_is_valid_and_each_kind_of_damage_is_named() {
-        let good = crate::bundled::canonical().unwrap();
+        let good = crate::glb::test_canonical().clone();
         assert_eq!(validate(&good), Ok(()));
         type Spoil = fn(&mut Canonical);
         let cases: [(Spoil, &str); 6] = [

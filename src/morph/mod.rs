@@ -50,28 +50,9 @@ pub enum MorphError {
     /// The markers are degenerate (all at one point, or on a line).
     #[error("the markers are degenerate (coincident or collinear); check the unit and the data")]
     Degenerate,
-    /// The markers lie on a line or a plane ([`set_shape::SetShape::Flat`]).
-    #[error(
-        "the markers are {}: their spreads along the principal axes are {:.3}, {:.3} and {:.3} (the canonical's same markers: smallest {:.0} % of largest); a coordinate is lost or repeated: check the columns and the unit",
-        if spread[1] < 0.02 * spread[0] { "on a line" } else { "on a plane" },
-        spread[0], spread[1], spread[2], canonical_ratio * 100.0
-    )]
-    Flat {
-        /// Principal spreads, largest first (input units).
-        spread: [f64; 3],
-        /// Smallest over largest spread of the canonical's same markers.
-        canonical_ratio: f64,
-    },
-    /// The markers are a mirror image of a horse ([`set_shape::SetShape::Mirrored`]).
-    #[error(
-        "the markers are a mirror image of a horse (best reflection fits to {mirrored:.3}, best rotation to {rotated:.3}, input units): the digitizer's frame is left-handed, or left and right are swapped throughout; morph again with --mirror, or with --swap-sides"
-    )]
-    Mirrored {
-        /// R.m.s. of the best reflection.
-        mirrored: f64,
-        /// R.m.s. of the best rotation.
-        rotated: f64,
-    },
+    /// The markers lie on a line or a plane, or are a mirror image of a horse.
+    #[error(transparent)]
+    Shape(#[from] set_shape::SetShape),
 }
 
 /// The result of the component morph.
@@ -141,20 +122,8 @@ pub fn from_markers(
         });
     }
     let canon: Vec<DVec3> = canonical.markers.iter().map(|m| m.position).collect();
-    match set_shape::check(&canon, target) {
-        Some(set_shape::SetShape::Flat {
-            spread,
-            canonical_ratio,
-        }) => {
-            return Err(MorphError::Flat {
-                spread,
-                canonical_ratio,
-            });
-        }
-        Some(set_shape::SetShape::Mirrored { mirrored, rotated }) => {
-            return Err(MorphError::Mirrored { mirrored, rotated });
-        }
-        None => {}
+    if let Some(shape) = set_shape::check(&canon, target) {
+        return Err(shape.into());
     }
     let e = align::estimate(&canon, target).ok_or(MorphError::Degenerate)?;
     let world = align::world_frame(&canon, &e.markers).ok_or(MorphError::Degenerate)?;

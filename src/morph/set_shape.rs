@@ -8,36 +8,38 @@ use glam::DVec3;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 /// What is wrong with a marker set's shape.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SetShape {
-    /// The points spread in fewer than three dimensions: `spread` is the standard
-    /// deviation along each principal axis, largest first (input units), `canonical` the
-    /// same ratios for these markers on the canonical.
+    /// The points spread in fewer than three dimensions: a coordinate lost or repeated.
+    #[error(
+        "the markers are {}: their spreads along the principal axes are {:.3}, {:.3} and {:.3} m (the canonical's same markers: smallest {:.0} % of largest); a coordinate is lost or repeated: check the columns and the unit",
+        if spread[1] < 0.02 * spread[0] { "on a line" } else { "on a plane" },
+        spread[0], spread[1], spread[2], canonical_ratio * 100.0
+    )]
     Flat {
-        /// Principal spreads of the set, largest first.
+        /// Standard deviation along each principal axis, largest first, metres.
         spread: [f64; 3],
         /// Smallest over largest spread of these markers on the canonical.
         canonical_ratio: f64,
     },
-    /// The best orthogonal fit to the canonical is a reflection: its r.m.s. `mirrored`
-    /// (input units) against `rotated` for the best rotation.
+    /// The best orthogonal fit to the canonical is a reflection.
+    #[error(
+        "the markers are a mirror image of a horse (r.m.s. of the best reflection {mirrored:.3} m, of the best rotation {rotated:.3} m): the digitizer's frame is left-handed, or left and right are swapped throughout; morph again with --mirror, or with --swap-sides"
+    )]
     Mirrored {
-        /// R.m.s. of the best reflection.
+        /// R.m.s. of the best reflection, metres.
         mirrored: f64,
-        /// R.m.s. of the best rotation.
+        /// R.m.s. of the best rotation, metres.
         rotated: f64,
     },
 }
 
-/// Centred points and their centroid.
-fn centred(p: &[DVec3]) -> (Vec<Vector3<f64>>, DVec3) {
+/// The points less their centroid.
+fn centred(p: &[DVec3]) -> Vec<Vector3<f64>> {
     let c = p.iter().sum::<DVec3>() / p.len().max(1) as f64;
-    (
-        p.iter()
-            .map(|q| Vector3::new(q.x - c.x, q.y - c.y, q.z - c.z))
-            .collect(),
-        c,
-    )
+    p.iter()
+        .map(|q| Vector3::new(q.x - c.x, q.y - c.y, q.z - c.z))
+        .collect()
 }
 
 /// Standard deviations along the principal axes, largest first.
@@ -106,8 +108,7 @@ pub fn check(canonical: &[DVec3], target: &[Option<DVec3>]) -> Option<SetShape> 
     if src.len() < 4 {
         return None;
     }
-    let (a, _) = centred(&src);
-    let (b, _) = centred(&dst);
+    let (a, b) = (centred(&src), centred(&dst));
     let sa = spreads(&a);
     let sb = spreads(&b);
     let canonical_ratio = sa[2] / sa[0].max(1e-12);
