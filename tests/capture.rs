@@ -183,7 +183,7 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
         if k == nudged {
             // CHECK with its id, at once.
             let s = t.wait_for(&format!("CHECK {id}"), Duration::from_millis(1500));
-            assert!(s.contains("cm from where the fit expects it"), "{s}");
+            assert!(s.contains("from where the others put it (limit"), "{s}");
         }
     }
     t.wait_for("45/89", Duration::from_secs(5));
@@ -204,11 +204,20 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
     drop(t);
     assert_eq!(journal_count(&session, "capture"), 45);
     assert_eq!(journal_count(&session, "check"), 1);
-    // Resume with the session directory alone.
+    // Resume with the session directory alone: one touch of a marker already taken
+    // confirms the arm has not moved, and the next marker is the one after the last.
     let t = capture_in_tmux("resume", d, &session, "").expect("tmux");
-    let s = t.wait_for("45/89", Duration::from_secs(20));
-    assert!(s.contains(&ids[45]), "resumed on the wrong marker:\n{s}");
+    t.wait_for("45/89", Duration::from_secs(20));
+    t.wait_for("RESUMED on base 1", Duration::from_secs(20));
     t.wait_for("tip", Duration::from_secs(20));
+    t.keys(&["Enter"]);
+    let s = t.wait_for("confirmed", Duration::from_secs(10));
+    assert!(s.contains(&ids[45]), "resumed on the wrong marker:\n{s}");
+    assert_eq!(
+        journal_count(&session, "capture"),
+        45,
+        "a confirming touch takes nothing"
+    );
     for n in 46..=89 {
         capture(&t, &session, n);
     }
@@ -241,12 +250,132 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
     assert!(flagged.len() <= 2, "{flagged:?}");
     t.keys(&["q"]);
     // Once canter has quit (and closed the arm's session), the resumed run's serial log is
-    // a file of its own and replays: the other 44 points.
+    // a file of its own and replays: the confirming touch and the other 44 points.
     t.wait_exit(Duration::from_secs(15));
     let o = canter(&session, &["replay", "serial-2.log", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    assert_eq!(r["points"].as_array().map(|a| a.len()), Some(44));
+    assert_eq!(r["points"].as_array().map(|a| a.len()), Some(45));
+}
+
+/// The journal's captures of `id`, first base frame, millimetres, in order.
+fn captured(dir: &Path, id: &str) -> Vec<[f64; 3]> {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["event"] == "capture" && v["id"] == id)
+        .filter_map(|v| {
+            let p = v["point_mm"].as_array()?;
+            Some([p[0].as_f64()?, p[1].as_f64()?, p[2].as_f64()?])
+        })
+        .collect()
+}
+
+#[test]
+fn a_re_based_session_killed_and_resumed_asks_for_its_base_and_keeps_its_points() {
+    let tmp = tempdir();
+    let d = tmp.path();
+    let session = d.join("s");
+    let Some(t) = capture_in_tmux("rebase", d, &session, "--emulate") else {
+        return;
+    };
+    t.wait_for("tip", Duration::from_secs(20));
+    let ids: Vec<String> = canter::protocol::markers()
+        .iter()
+        .map(|m| m.id.clone())
+        .collect();
+    for n in 1..=8 {
+        capture(&t, &session, n);
+    }
+    // Re-base: the emulated stand moves, three markers already taken are touched again.
+    t.keys(&["l"]);
+    t.wait_for("RE-BASING", Duration::from_secs(5));
+    let start = Instant::now();
+    while journal_count(&session, "rebase_point") < 3 {
+        let before = journal_count(&session, "rebase_point");
+        t.keys(&["Enter"]);
+        let pressed = Instant::now();
+        while journal_count(&session, "rebase_point") == before
+            && pressed.elapsed() < Duration::from_secs(5)
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(40),
+            "re-touches never came:\n{}",
+            t.screen()
+        );
+    }
+    t.wait_for("l to accept", Duration::from_secs(5));
+    t.keys(&["l"]);
+    t.wait_for("re-based", Duration::from_secs(5));
+    assert_eq!(journal_count(&session, "rebase"), 1);
+    for n in 9..=11 {
+        capture(&t, &session, n);
+    }
+    let last = ids[10].clone();
+    let before = captured(&session, &last);
+    assert_eq!(before.len(), 1);
+    let pid = t.pid();
+    assert!(
+        Command::new("kill")
+            .args(["-9", &pid.to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    drop(t);
+    // Resumed, the emulated arm starts again at its first base: the touch that should
+    // confirm the base says it moved.
+    let t = capture_in_tmux("rebase-resume", d, &session, "").expect("tmux");
+    t.wait_for("RESUMED on base 2", Duration::from_secs(20));
+    t.wait_for("tip", Duration::from_secs(20));
+    t.keys(&["Enter"]);
+    t.wait_for("BASE MOVED", Duration::from_secs(10));
+    // Put back on its marks (B), the arm confirms the base, and the last marker taken
+    // before the kill, taken again, is where it was.
+    t.keys(&["B"]);
+    t.wait_for("put back where it last stood", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(300));
+    t.keys(&["Enter"]);
+    t.wait_for("confirmed", Duration::from_secs(10));
+    assert_eq!(
+        journal_count(&session, "capture"),
+        11,
+        "nothing acknowledged lost"
+    );
+    t.keys(&["BSpace"]);
+    t.wait_for(&format!("retake {last}"), Duration::from_secs(5));
+    capture(&t, &session, 12);
+    let again = captured(&session, &last);
+    assert_eq!(again.len(), 2);
+    let d_mm = (0..3)
+        .map(|k| (again[1][k] - before[0][k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(d_mm < 1.0, "{d_mm} mm from where it was before the kill");
+    let resumed = t.pid();
+    t.keys(&["q"]);
+    t.wait_for("q again", Duration::from_secs(5));
+    t.keys(&["q"]);
+    t.wait_exit(Duration::from_secs(15));
+    // No scratch folder is left: the resumed run's is removed as it quits, the killed
+    // run's when the next capture starts.
+    for p in [pid, resumed] {
+        let left = std::env::temp_dir().join(format!("canter-capture-{p}"));
+        assert!(!left.exists(), "{} left behind", left.display());
+    }
+}
+
+#[test]
+fn the_guide_lists_every_key_of_the_screen() {
+    let guide = std::fs::read_to_string(root().join("docs/capture-guide.md")).expect("guide");
+    let table = canter::tui::keys::markdown();
+    assert!(
+        guide.contains(&table),
+        "docs/capture-guide.md's key table differs from the screen's; it should read:\n{table}"
+    );
 }
 
 #[test]
@@ -416,6 +545,8 @@ fn one_capture_per_session_an_absurd_point_is_refused_and_a_spoilt_journal_resum
     let s = second.wait_for("another canter capture", Duration::from_secs(20));
     assert!(s.contains(&format!("pid {}", t.pid())), "{s}");
     drop(second);
+    t.keys(&["q"]);
+    t.wait_for("q again", Duration::from_secs(5));
     t.keys(&["q"]);
     t.wait_exit(Duration::from_secs(10));
     drop(t);

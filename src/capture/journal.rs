@@ -68,6 +68,12 @@ pub enum Entry {
         /// The markers it was fitted on.
         markers: Vec<String>,
     },
+    /// Re-basing begun (the arm is about to move): `next` is the marker to take once the
+    /// new base is fitted, and the one a cancel returns to.
+    RebaseStart {
+        /// Marker id.
+        next: String,
+    },
     /// Re-basing abandoned.
     RebaseCancelled,
     /// A capture was far from where the others put it (shown as `CHECK`).
@@ -78,6 +84,12 @@ pub enum Entry {
         distance_mm: f64,
         /// The limit it exceeded, millimetres.
         limit_mm: f64,
+    },
+    /// A capture that failed its check kept as it is: the operator has looked and it is
+    /// where it should be, so it predicts its neighbours again.
+    Keep {
+        /// Marker id.
+        id: String,
     },
     /// The session's outputs were written.
     Finish,
@@ -106,6 +118,26 @@ pub enum JournalError {
         /// The holder's process id, as it wrote it.
         pid: Option<u32>,
     },
+}
+
+/// Where a session's entries go before they count: the journal on disk, or a list in
+/// memory for a session that is driven without one (tests, examples).
+pub trait Record {
+    /// Makes `entry` durable; the session applies it only after this returns `Ok`.
+    fn append(&mut self, entry: &Entry) -> Result<(), JournalError>;
+}
+
+impl Record for Journal {
+    fn append(&mut self, entry: &Entry) -> Result<(), JournalError> {
+        Journal::append(self, entry)
+    }
+}
+
+impl Record for Vec<Entry> {
+    fn append(&mut self, entry: &Entry) -> Result<(), JournalError> {
+        self.push(entry.clone());
+        Ok(())
+    }
 }
 
 /// One line of a journal as read back: where it starts, its text, and its entry or why it

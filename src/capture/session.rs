@@ -30,6 +30,35 @@ impl Mode {
 pub struct Rebasing {
     /// (protocol index, raw millimetres at the new base).
     pub points: Vec<(usize, DVec3)>,
+    /// The marker to take once the new base is fitted (and after a cancel).
+    pub next: usize,
+}
+
+/// A capture that failed its check ([`Entry::Check`]), outstanding until the marker is
+/// retaken or kept.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CheckNote {
+    /// Distance from where the other markers put it, millimetres.
+    pub distance_mm: f64,
+    /// The limit it exceeded, millimetres.
+    pub limit_mm: f64,
+}
+
+/// The fit of a re-base: the new base's transform to the first base and how well each
+/// re-touched marker agrees with it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RebaseFit {
+    /// New base to first base, millimetres.
+    pub transform: Similarity,
+    /// R.m.s. of the re-touched markers after the fit, millimetres.
+    pub rms_mm: f64,
+    /// Each re-touched marker (protocol index) and its residual after the fit, mm.
+    pub residuals: Vec<(usize, f64)>,
+    /// The marker the others disagree with most and by how much, millimetres: the median
+    /// change of its distances to the other re-touched markers between the two bases
+    /// (a rigid move keeps every distance, so this names a bad touch even among three,
+    /// where the fit spreads one bad point's error over all of them).
+    pub worst: (usize, f64),
 }
 
 /// The least a re-basing fit needs.
@@ -64,6 +93,10 @@ pub struct Session {
     pub values: Vec<Option<f64>>,
     /// Skipped entries.
     pub skipped: Vec<bool>,
+    /// Outstanding checks: captures far from where the others put them.
+    pub checks: Vec<Option<CheckNote>>,
+    /// The marker of the latest check (outstanding or not).
+    pub last_check: Option<usize>,
     /// Each base's transform to the first base (millimetres); base 0 is the identity.
     pub bases: Vec<Similarity>,
     /// Re-basing in progress.
@@ -94,6 +127,8 @@ impl Session {
             points: vec![None; n],
             values: vec![None; n],
             skipped: vec![false; n],
+            checks: vec![None; n],
+            last_check: None,
             bases: vec![Similarity::IDENTITY],
             rebase: None,
             current: 0,
@@ -163,6 +198,8 @@ impl Session {
                 self.mode.name()
             )),
             Entry::Start { .. } | Entry::RebaseCancelled | Entry::Finish => Ok(()),
+            Entry::RebaseStart { next } => known(next, Mode::Markers),
+            Entry::Keep { id } => known(id, Mode::Markers),
             Entry::Capture {
                 id,
                 point_mm,
@@ -281,6 +318,7 @@ impl Session {
                 if let Some(i) = self.index(id) {
                     self.points[i] = Some(DVec3::from_array(*point_mm));
                     self.skipped[i] = false;
+                    self.checks[i] = None;
                     after(self, i);
                 }
             }
@@ -302,25 +340,73 @@ impl Session {
                     self.points[i] = None;
                     self.values[i] = None;
                     self.skipped[i] = false;
+                    self.checks[i] = None;
                     self.current = i;
                 }
             }
             Entry::RebasePoint { id, raw_mm } => {
                 if let Some(i) = self.index(id) {
-                    let r = self.rebase.get_or_insert_with(Rebasing::default);
+                    let next = self.current;
+                    let r = self.rebase.get_or_insert_with(|| Rebasing {
+                        points: Vec::new(),
+                        next,
+                    });
                     r.points.retain(|(k, _)| *k != i);
                     r.points.push((i, DVec3::from_array(*raw_mm)));
                 }
             }
+            Entry::RebaseStart { next } => {
+                let next = self.index(next).unwrap_or(self.current);
+                self.rebase = Some(Rebasing {
+                    points: Vec::new(),
+                    next,
+                });
+            }
             Entry::Rebase { transform, .. } => {
                 self.bases.push(from_rows(transform));
-                self.rebase = None;
-                self.current = self.next_todo(self.current.saturating_sub(1)).unwrap_or(0);
+                self.leave_rebase();
             }
-            Entry::RebaseCancelled => self.rebase = None,
-            Entry::Check { .. } => {}
+            Entry::RebaseCancelled => self.leave_rebase(),
+            Entry::Check {
+                id,
+                distance_mm,
+                limit_mm,
+            } => {
+                if let Some(i) = self.index(id) {
+                    self.checks[i] = Some(CheckNote {
+                        distance_mm: *distance_mm,
+                        limit_mm: *limit_mm,
+                    });
+                    self.last_check = Some(i);
+                }
+            }
+            Entry::Keep { id } => {
+                if let Some(i) = self.index(id) {
+                    self.checks[i] = None;
+                }
+            }
             Entry::Finish => self.finished = true,
         }
+    }
+
+    /// Ends re-basing: back to the marker it was started before, or the next one to do
+    /// when that one is taken meanwhile.
+    fn leave_rebase(&mut self) {
+        if let Some(r) = self.rebase.take() {
+            self.current = if self.taken(r.next) || self.skipped.get(r.next) == Some(&true) {
+                self.next_todo(r.next).unwrap_or(r.next)
+            } else {
+                r.next
+            };
+        }
+    }
+
+    /// Markers whose capture failed its check and is neither retaken nor kept: left out of
+    /// the predictions of the others.
+    pub fn suspects(&self) -> Vec<usize> {
+        (0..self.checks.len())
+            .filter(|&i| self.checks[i].is_some())
+            .collect()
     }
 
     /// The entry for a point read from the arm, `raw` millimetres at the current base: a
@@ -347,8 +433,8 @@ impl Session {
     }
 
     /// The rigid transform from the new base to the first one, fitted to the re-touched
-    /// markers, and its r.m.s. (millimetres); `None` below [`REBASE_MIN`] points.
-    pub fn rebase_fit(&self) -> Option<(Similarity, f64)> {
+    /// markers, with each one's residual; `None` below [`REBASE_MIN`] points.
+    pub fn rebase_fit(&self) -> Option<RebaseFit> {
         let r = self.rebase.as_ref()?;
         if r.points.len() < REBASE_MIN {
             return None;
@@ -357,25 +443,48 @@ impl Session {
         let dst: Vec<DVec3> = r
             .points
             .iter()
-            .filter_map(|(i, _)| self.points[*i])
+            .filter_map(|(i, _)| self.points.get(*i).copied().flatten())
             .collect();
         if dst.len() != src.len() {
             return None;
         }
-        let f = fit(&src, &dst, false)?;
-        let rms = (src
+        let transform = fit(&src, &dst, false)?;
+        let residuals: Vec<(usize, f64)> = r
+            .points
             .iter()
-            .zip(&dst)
-            .map(|(a, b)| f.apply(*a).distance_squared(*b))
-            .sum::<f64>()
-            / src.len() as f64)
-            .sqrt();
-        Some((f, rms))
+            .zip(src.iter().zip(&dst))
+            .map(|((i, _), (a, b))| (*i, transform.apply(*a).distance(*b)))
+            .collect();
+        let rms_mm =
+            (residuals.iter().map(|(_, d)| d * d).sum::<f64>() / residuals.len() as f64).sqrt();
+        let n = src.len();
+        let worst = (0..n)
+            .map(|k| {
+                let mut change: Vec<f64> = (0..n)
+                    .filter(|&j| j != k)
+                    .map(|j| (src[k].distance(src[j]) - dst[k].distance(dst[j])).abs())
+                    .collect();
+                change.sort_by(f64::total_cmp);
+                let m = change.len();
+                let median = if m % 2 == 1 {
+                    change[m / 2]
+                } else {
+                    (change[m / 2 - 1] + change[m / 2]) / 2.0
+                };
+                (r.points[k].0, median)
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        Some(RebaseFit {
+            transform,
+            rms_mm,
+            residuals,
+            worst,
+        })
     }
 
     /// The entry that accepts the re-basing fit.
     pub fn accept_rebase(&self) -> Option<Entry> {
-        let (f, rms) = self.rebase_fit()?;
+        let f = self.rebase_fit()?;
         let markers = self
             .rebase
             .as_ref()?
@@ -385,8 +494,8 @@ impl Session {
             .collect();
         Some(Entry::Rebase {
             base: self.bases.len(),
-            transform: to_rows(&f),
-            rms_mm: rms,
+            transform: to_rows(&f.transform),
+            rms_mm: f.rms_mm,
             markers,
         })
     }
@@ -502,11 +611,10 @@ mod tests {
             translation: DVec3::new(600.0, -20.0, 40.0),
         };
         let to_new = |p: DVec3| moved.rotation.inverse() * (p - moved.translation);
-        {
-            let e = Some(Entry::RebaseCancelled);
-            step(&mut s, e)
-        };
-        s.rebase = Some(Rebasing::default());
+        let e = Some(Entry::RebaseStart {
+            next: s.ids[s.current].clone(),
+        });
+        step(&mut s, e);
         for k in [1usize, 3, 4] {
             s.current = k;
             {
@@ -514,8 +622,8 @@ mod tests {
                 step(&mut s, e)
             };
         }
-        let (_, rms) = s.rebase_fit().unwrap();
-        assert!(rms < 1e-6, "{rms}");
+        let f = s.rebase_fit().unwrap();
+        assert!(f.rms_mm < 1e-6, "{f:?}");
         let e = {
             let e = s.accept_rebase();
             step(&mut s, e)

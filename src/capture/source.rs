@@ -52,6 +52,9 @@ pub enum SourceCommand {
     MoveBase,
     /// (Emulated arm) pull the cable for this long, to practise a disconnect.
     Unplug(Duration),
+    /// (Emulated arm) put the stand back where it last stood in this session (it keeps its
+    /// place in the session directory, as a real stand leaves marks on the floor).
+    RestoreBase,
     /// Stop.
     Quit,
 }
@@ -265,6 +268,11 @@ pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) ->
         }
         .place(&targets);
         let ctl = emu.control().clone();
+        // Where the stand was last put, kept beside the session's serial logs.
+        let marks = log.parent().map_or_else(
+            || PathBuf::from("emulated-base.json"),
+            |d| d.join("emulated-base.json"),
+        );
         let mut aim: Option<DVec3> = None;
         let mut nudge = DVec3::ZERO;
         // The arm's base, as a translation of the first base (millimetres).
@@ -323,7 +331,26 @@ pub fn emulated(targets: Vec<Target>, scale: f64, dir: PathBuf, log: PathBuf) ->
                         near.push(a);
                         let c = near.iter().sum::<DVec3>() / near.len() as f64;
                         base = c - DVec3::new(300.0, 0.0, 0.0);
+                        if let Ok(json) = serde_json::to_string(&base.to_array()) {
+                            let _ = std::fs::write(&marks, json);
+                        }
                         reach(&ctl, aim, nudge, base, tx, &current);
+                    }
+                }
+                SourceCommand::RestoreBase => {
+                    match std::fs::read_to_string(&marks)
+                        .ok()
+                        .and_then(|t| serde_json::from_str::<[f64; 3]>(&t).ok())
+                    {
+                        Some(b) => {
+                            base = DVec3::from_array(b);
+                            reach(&ctl, aim, nudge, base, tx, &current);
+                        }
+                        None => {
+                            let _ = tx.send(SourceEvent::Warning(
+                                "the emulated stand has not moved in this session".into(),
+                            ));
+                        }
                     }
                 }
                 SourceCommand::Unplug(d) => {

@@ -2,7 +2,10 @@
 //! never waits: the capture loop submits the points so far, and picks up the newest
 //! result when it is ready. Stale jobs (points that changed since) are skipped.
 
+use super::outputs::{SessionOutputs, session_outputs};
+use super::session::Session;
 use crate::model::Canonical;
+use crate::morph::MorphError;
 use crate::morph::skin::{SkinOptions, SkinRbf};
 use crate::report::{Input, MorphRun, morph_input};
 use std::sync::Arc;
@@ -17,6 +20,74 @@ pub struct Job {
     pub generation: u64,
     /// What to morph to.
     pub input: Input,
+    /// Also make the session's output files from this morph (the session as it is now).
+    pub outputs: Option<Box<Session>>,
+}
+
+/// Why there is no fit: the morph's own reasons, kept apart so the screen can say what is
+/// still needed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum NoFit {
+    /// Too few markers yet.
+    TooFewMarkers {
+        /// Taken so far.
+        taken: usize,
+        /// The least the morph takes.
+        need: usize,
+        /// Groups of landmarks it cannot do without, one of each (`l_fore_toe or r_fore_toe`).
+        missing: Vec<String>,
+    },
+    /// Too few measurements yet: one of these sizes the animal.
+    TooFewMeasurements {
+        /// What would do.
+        missing: Vec<String>,
+    },
+    /// Anything else (the markers' shape, a contradiction in the sheet, ...), as said.
+    Failed(String),
+}
+
+impl NoFit {
+    fn of(e: &anyhow::Error) -> NoFit {
+        match e.downcast_ref::<MorphError>() {
+            Some(MorphError::TooFewMarkers {
+                taken,
+                need,
+                missing,
+            }) => NoFit::TooFewMarkers {
+                taken: *taken,
+                need: *need,
+                missing: missing.clone(),
+            },
+            Some(MorphError::TooFewMeasurements { missing }) => NoFit::TooFewMeasurements {
+                missing: missing.clone(),
+            },
+            _ => NoFit::Failed(format!("{e:#}")),
+        }
+    }
+
+    /// What the operator reads: what is still needed for a fit.
+    pub fn advice(&self) -> String {
+        match self {
+            NoFit::TooFewMarkers {
+                taken,
+                need,
+                missing,
+            } => {
+                let mut parts = Vec::new();
+                if taken < need {
+                    parts.push(format!("{} more marker(s) (at least {need})", need - taken));
+                }
+                if !missing.is_empty() {
+                    parts.push(missing.join(", "));
+                }
+                format!("no fit yet: needs {}", parts.join(" and "))
+            }
+            NoFit::TooFewMeasurements { missing } => {
+                format!("no fit yet: needs one of {}", missing.join(", "))
+            }
+            NoFit::Failed(why) => format!("no fit: {why}"),
+        }
+    }
 }
 
 /// A finished morph.
@@ -24,7 +95,9 @@ pub struct Outcome {
     /// The job's generation.
     pub generation: u64,
     /// The morph and report, or why it could not run yet.
-    pub result: Result<Box<MorphRun>, String>,
+    pub result: Result<Box<MorphRun>, NoFit>,
+    /// The output files, when the job asked for them.
+    pub outputs: Option<Result<SessionOutputs, String>>,
     /// Wall time, milliseconds.
     pub ms: f64,
 }
@@ -44,10 +117,16 @@ impl Worker {
         let handle = std::thread::spawn(move || {
             let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical));
             while let Ok(mut job) = inbox.recv() {
-                // Only the newest points matter.
+                // Only the newest points matter; a request for the outputs is carried on
+                // to the newest job, which then makes them from the newer points.
                 loop {
                     match inbox.try_recv() {
-                        Ok(newer) => job = newer,
+                        Ok(mut newer) => {
+                            if newer.outputs.is_none() {
+                                newer.outputs = job.outputs.take();
+                            }
+                            job = newer;
+                        }
                         Err(TryRecvError::Empty) => break,
                         Err(TryRecvError::Disconnected) => return,
                     }
@@ -56,12 +135,23 @@ impl Worker {
                 let result = match &rbf {
                     Ok(rbf) => morph_input(&canonical, rbf, &job.input, "capture", 0.0)
                         .map(Box::new)
-                        .map_err(|e| format!("{e:#}")),
-                    Err(e) => Err(format!("cannot build the skin interpolants: {e}")),
+                        .map_err(|e| NoFit::of(&e)),
+                    Err(e) => Err(NoFit::Failed(format!(
+                        "cannot build the skin interpolants: {e}"
+                    ))),
                 };
+                let outputs = job.outputs.as_ref().map(|session| match (&rbf, &result) {
+                    (Ok(rbf), Ok(run)) => {
+                        session_outputs(&canonical, rbf, session, run, "canter capture")
+                            .map_err(|e| format!("{e:#}"))
+                    }
+                    (_, Err(why)) => Err(why.advice()),
+                    (Err(e), _) => Err(format!("cannot build the skin interpolants: {e}")),
+                });
                 let out = Outcome {
                     generation: job.generation,
                     result,
+                    outputs,
                     ms: t.elapsed().as_secs_f64() * 1e3,
                 };
                 if outbox.send(out).is_err() {
@@ -83,13 +173,9 @@ impl Worker {
         }
     }
 
-    /// The newest finished morph, if any arrived since the last call.
-    pub fn latest(&self) -> Option<Outcome> {
-        let mut last = None;
-        while let Ok(o) = self.results.try_recv() {
-            last = Some(o);
-        }
-        last
+    /// The morphs finished since the last call, oldest first.
+    pub fn finished(&self) -> Vec<Outcome> {
+        self.results.try_iter().collect()
     }
 
     /// Waits for the result of `generation` (for the final outputs and tests).

@@ -125,6 +125,24 @@ pub fn draw(frame: &mut Frame, view: &CaptureView) {
     }
     let w = usize::from(area.width);
 
+    let end_banner = view
+        .end
+        .as_ref()
+        .filter(|_| view.rebase.is_none())
+        .map(|e| {
+            let mut head = format!("DONE: {} of {} taken", e.taken, e.total);
+            if !e.skipped.is_empty() {
+                head.push_str(&format!(", skipped: {}", e.skipped.join(", ")));
+            }
+            head.push_str(if e.written {
+                " · outputs written · ↑↓ go back to one · w write again · q quit"
+            } else {
+                " · writing the outputs… · ↑↓ go back to one"
+            });
+            let mut v = wrap(&head, w.saturating_sub(2));
+            v.truncate(3);
+            v.into_iter().map(|l| format!(" {l}")).collect::<Vec<_>>()
+        });
     let banner = view.rebase.map(|(n, rms)| {
         let head = "RE-BASING: take 3 markers already captured from the new base";
         let mut tail = format!("{n}/3 taken");
@@ -140,7 +158,13 @@ pub fn draw(frame: &mut Frame, view: &CaptureView) {
             v.into_iter().map(|l| format!(" {l}")).collect()
         }
     });
+    let banner = banner.or(end_banner);
     let banner_h = banner.as_ref().map_or(0, Vec::len);
+    let check_lines = view.check.as_ref().map_or(Vec::new(), |c| {
+        let mut v = wrap(c, w.saturating_sub(2));
+        v.truncate(2);
+        v
+    });
     let status_lines = if view.status.is_empty() {
         vec![String::new()]
     } else {
@@ -149,10 +173,11 @@ pub fn draw(frame: &mut Frame, view: &CaptureView) {
         v
     };
 
-    let [title_a, banner_a, body_a, status_a, keys_a] = Layout::vertical([
+    let [title_a, banner_a, body_a, check_a, status_a, keys_a] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(len_u16(banner_h)),
         Constraint::Min(0),
+        Constraint::Length(len_u16(check_lines.len())),
         Constraint::Length(len_u16(status_lines.len())),
         Constraint::Length(1),
     ])
@@ -167,6 +192,13 @@ pub fn draw(frame: &mut Frame, view: &CaptureView) {
         draw_two_columns(frame, body_a, view, th);
     } else {
         draw_one_column(frame, body_a, view, th);
+    }
+    if !check_lines.is_empty() {
+        let lines: Vec<Line> = check_lines
+            .into_iter()
+            .map(|l| Line::from(Span::styled(format!(" {l}"), th.flagged())))
+            .collect();
+        frame.render_widget(Paragraph::new(lines), check_a);
     }
     let status_style = if view.status_is_warning {
         th.alarm()
@@ -238,7 +270,7 @@ fn draw_two_columns(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme
         Layout::vertical([Constraint::Length(entry_h), Constraint::Min(0)]).areas(left);
     section(frame, entry_a, entry_title(view), entry, th);
     match view.mode {
-        Mode::Markers => draw_diagram(frame, main_a, &view.diagram, view.diagram_side, th),
+        Mode::Markers => draw_diagram(frame, main_a, view, th),
         Mode::Tape => draw_tape_list(frame, main_a, view, th),
     }
 
@@ -432,13 +464,18 @@ fn report_lines(view: &CaptureView, th: Theme, w: usize, max: usize) -> Vec<Line
             }
         }
         (Some(mm), None) => out.push(Line::from(format!("r.m.s. {mm:.1} mm"))),
-        _ => out.push(Line::from(Span::styled(
-            match view.mode {
-                Mode::Markers => "no fit yet",
-                Mode::Tape => "no report yet",
-            },
-            th.faint(),
-        ))),
+        _ => {
+            let why = r.no_fit.clone().unwrap_or_else(|| {
+                match view.mode {
+                    Mode::Markers => "no fit yet",
+                    Mode::Tape => "no report yet",
+                }
+                .to_string()
+            });
+            for l in wrap(&why, w) {
+                out.push(Line::from(Span::styled(l, th.faint())));
+            }
+        }
     }
     let mut facts = Vec::new();
     if r.estimated > 0 {
@@ -634,13 +671,9 @@ fn draw_tape_list(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme) 
 /// braille dots; consecutive points (the protocol's order runs along the head, the spine and
 /// down each limb) closer than 30 cm are joined by faint lines so the stick figure reads as
 /// a horse; taken, flagged and current points are symbols on top.
-fn draw_diagram(
-    frame: &mut Frame,
-    area: Rect,
-    points: &[DiagramPoint],
-    side: DiagramSide,
-    th: Theme,
-) {
+fn draw_diagram(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme) {
+    let points: &[DiagramPoint] = &view.diagram;
+    let side = view.diagram_side;
     // The legend on the right of the title, as much of it as fits.
     let title = match side {
         DiagramSide::Left => " Left side, head left ",
@@ -685,13 +718,22 @@ fn draw_diagram(
         );
         return;
     }
-    // Bounds from the points.
+    // Bounds from the points and the outline.
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for p in points {
-        x0 = x0.min(across(p));
-        x1 = x1.max(across(p));
-        y0 = y0.min(p.y);
-        y1 = y1.max(p.y);
+    let flip = match side {
+        DiagramSide::Left => -1.0,
+        DiagramSide::Right => 1.0,
+    };
+    let body: Vec<(f64, f64)> = view.outline.iter().map(|(z, y)| (flip * z, *y)).collect();
+    for (x, y) in points
+        .iter()
+        .map(|p| (across(p), p.y))
+        .chain(body.iter().copied())
+    {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
     }
     let cols = f64::from(inner.width);
     let rows = f64::from(inner.height);
@@ -709,6 +751,7 @@ fn draw_diagram(
         .map(|p| (across(p), p.y))
         .collect();
     let faint = th.canvas(Color::DarkGray);
+    let fill = th.canvas(Color::Rgb(70, 60, 45));
     let pts: Vec<(f64, f64)> = points.iter().map(|p| (across(p), p.y)).collect();
     let canvas = Canvas::default()
         .block(block)
@@ -716,6 +759,12 @@ fn draw_diagram(
         .x_bounds(xb)
         .y_bounds(yb)
         .paint(move |ctx| {
+            // The body filled first, so the protocol's points and strokes read on it.
+            ctx.draw(&Points {
+                coords: &body,
+                color: fill,
+            });
+            ctx.layer();
             for pair in pts.windows(2) {
                 let (a, b) = (pair[0], pair[1]);
                 if ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt() < 0.3 {
@@ -746,6 +795,57 @@ fn draw_diagram(
             }
         }
     }
+    // The side to stand on, in large type, in the corner away from the head (above the
+    // croup, where the outline leaves room).
+    let rows = big_word(&view.side_word);
+    let width = rows.first().map_or(0, |r| r.chars().count());
+    let width16 = len_u16(width);
+    if width > 0 && inner.width >= width16 + 2 && inner.height >= 8 {
+        let x = match side {
+            DiagramSide::Left => inner.x + inner.width - width16,
+            DiagramSide::Right => inner.x,
+        };
+        for (k, row) in rows.iter().enumerate() {
+            for (j, ch) in row.chars().enumerate() {
+                if ch != ' ' {
+                    put(
+                        buf,
+                        x + len_u16(j),
+                        inner.y + len_u16(k),
+                        ch.encode_utf8(&mut [0; 4]),
+                        th.bold(),
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// `word` (capitals of LEFT, RIGHT, MIDLINE) in block letters three rows tall.
+fn big_word(word: &str) -> Vec<String> {
+    let glyph = |c: char| -> Option<[&'static str; 3]> {
+        Some(match c {
+            'L' => ["█  ", "█  ", "█▄▄"],
+            'E' => ["█▀▀", "█▀ ", "█▄▄"],
+            'F' => ["█▀▀", "█▀ ", "█  "],
+            'T' => ["▀█▀", " █ ", " █ "],
+            'R' => ["█▀▄", "█▀▄", "█ █"],
+            'I' => ["█", "█", "█"],
+            'G' => ["█▀▀", "█ ▄", "█▄█"],
+            'H' => ["█ █", "█▀█", "█ █"],
+            'M' => ["█▄ ▄█", "█ ▀ █", "█   █"],
+            'D' => ["█▀▄", "█ █", "█▄▀"],
+            'N' => ["█▄ █", "█ ▀█", "█  █"],
+            _ => return None,
+        })
+    };
+    let glyphs: Option<Vec<[&str; 3]>> = word.chars().map(glyph).collect();
+    match glyphs {
+        Some(g) if !g.is_empty() => (0..3)
+            .map(|r| g.iter().map(|l| l[r]).collect::<Vec<_>>().join(" "))
+            .collect(),
+        _ => Vec::new(),
+    }
 }
 
 /// The cell of the braille canvas in `inner` that (x, y) falls in (as ratatui maps it).
@@ -774,58 +874,10 @@ fn put(buf: &mut Buffer, x: u16, y: u16, sym: &str, style: Style) {
     }
 }
 
-/// The key hints, the longest variant that fits.
+/// The key hints ([`super::keys::hints`]), the longest variant that fits: the keys as
+/// the help names them, then their short names, then fewer of them.
 fn draw_keys(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme) {
-    let variants: &[&[(&str, &str)]] = if view.help {
-        &[&[("?", "close help"), ("q", "quit")]]
-    } else {
-        match view.mode {
-            Mode::Markers => &[
-                &[
-                    ("Enter/Space", "capture"),
-                    ("Backspace", "retake"),
-                    ("↑↓", "select"),
-                    ("s", "skip"),
-                    ("l", "re-base"),
-                    ("?", "help"),
-                    ("q", "quit"),
-                ],
-                &[
-                    ("Enter", "capture"),
-                    ("Bksp", "retake"),
-                    ("↑↓", "select"),
-                    ("s", "skip"),
-                    ("l", "re-base"),
-                    ("?", "help"),
-                    ("q", "quit"),
-                ],
-                &[
-                    ("Enter", "capture"),
-                    ("↑↓", "select"),
-                    ("?", "help"),
-                    ("q", "quit"),
-                ],
-                &[("?", "help"), ("q", "quit")],
-            ],
-            Mode::Tape => &[
-                &[
-                    ("type", "value + unit"),
-                    ("Enter", "record"),
-                    ("↑↓", "select"),
-                    ("s", "skip"),
-                    ("?", "help"),
-                    ("q", "quit"),
-                ],
-                &[
-                    ("Enter", "record"),
-                    ("s", "skip"),
-                    ("?", "help"),
-                    ("q", "quit"),
-                ],
-                &[("?", "help"), ("q", "quit")],
-            ],
-        }
-    };
+    let hints = super::keys::hints(&view.keys);
     let w = usize::from(area.width);
     let build = |v: &[(&str, &str)]| {
         let mut spans = vec![Span::raw(" ")];
@@ -838,70 +890,63 @@ fn draw_keys(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme) {
         }
         Line::from(spans)
     };
+    // "Up" is hinted as the pair of arrows that select.
+    let name = |b: &super::keys::Binding, short: bool| -> &'static str {
+        match b.action {
+            super::keys::Action::Select => "↑↓",
+            super::keys::Action::Capture if !short && !view.keys.typing => "Enter/Space",
+            super::keys::Action::Capture => "Enter",
+            _ if short => b.short,
+            _ => b.names,
+        }
+    };
+    // Drop hints from before the last two (help and quit stay) until the line fits.
     let mut line = Line::default();
-    for v in variants {
-        line = build(v);
-        if line.width() <= w {
-            break;
+    'fit: for short in [false, true] {
+        let mut keep: Vec<usize> = (0..hints.len()).collect();
+        loop {
+            let v: Vec<(&str, &str)> = keep
+                .iter()
+                .map(|&i| (name(hints[i].0, short), hints[i].1))
+                .collect();
+            line = build(&v);
+            if line.width() <= w {
+                break 'fit;
+            }
+            if keep.len() <= 1 {
+                break;
+            }
+            let drop = keep.len().saturating_sub(3);
+            keep.remove(drop);
         }
     }
     frame.render_widget(Paragraph::new(line), area);
 }
 
-/// What `q` does, in the help (two lines, so the command is never broken).
-const QUIT: [(&str, &str); 2] = [
-    ("q", "quit (everything is journaled)"),
-    ("", "`canter capture --session DIR` resumes"),
-];
-
-/// The help overlay: every key, centred over the screen.
+/// The help overlay: every key that works in this session, centred over the screen.
 fn draw_help(frame: &mut Frame, area: Rect, view: &CaptureView, th: Theme) {
-    let keys: &[(&str, &str)] = match view.mode {
-        Mode::Markers => &[
-            (
-                "Enter, Space",
-                "capture the current marker (the pedal does the same)",
-            ),
-            ("Backspace", "retake the previous marker"),
-            ("↑ / ↓", "select any marker, to retake it"),
-            ("s", "skip this marker"),
-            ("l", "start re-basing (after moving the arm's base)"),
-            (
-                "x/X y/Y z/Z",
-                "nudge the emulated tip -1/+1 cm (emulated arm only)",
-            ),
-            ("?", "close this help"),
-            QUIT[0],
-            QUIT[1],
-        ],
-        Mode::Tape => &[
-            (
-                "102 cm, 40.5 in",
-                "type the value with its unit, then Enter",
-            ),
-            ("s", "skip this measurement"),
-            ("↑ / ↓", "select any measurement, to retake it"),
-            ("?", "close this help"),
-            QUIT[0],
-            QUIT[1],
-        ],
-    };
+    let table = super::keys::available(&view.keys);
+    let keys: Vec<(&str, &str)> = table.iter().map(|b| (b.names, b.help)).collect();
     let width = area.width.saturating_sub(4).min(76);
     let inner_w = usize::from(width.saturating_sub(4));
+    // The key column at most 16 wide: longer names wrap within it.
     let key_w = keys
         .iter()
         .map(|(k, _)| k.chars().count())
         .max()
         .unwrap_or(0)
+        .min(14)
         + 2;
     let text_w = inner_w.saturating_sub(key_w).max(10);
     let mut lines = vec![Line::default()];
-    for (k, d) in keys {
-        for (i, l) in wrap(d, text_w).into_iter().enumerate() {
-            let key = if i == 0 { *k } else { "" };
+    for (k, d) in keys.iter().copied() {
+        let names = wrap(k, key_w - 2);
+        let text = wrap(d, text_w);
+        for i in 0..names.len().max(text.len()) {
+            let key = names.get(i).map_or("", String::as_str);
             lines.push(Line::from(vec![
                 Span::styled(format!("{key:<key_w$}"), th.key()),
-                Span::raw(l),
+                Span::raw(text.get(i).cloned().unwrap_or_default()),
             ]));
         }
     }
@@ -990,18 +1035,27 @@ mod tests {
     use super::*;
     use crate::tui::view::{ReportPanel, SourcePanel};
 
-    /// The canonical horse's marker rest positions, in protocol order.
-    fn rest() -> &'static [(String, f64, f64)] {
-        static R: OnceLock<Vec<(String, f64, f64)>> = OnceLock::new();
+    /// The canonical horse's marker rest positions, in protocol order, and its side
+    /// outline.
+    /// Marker (id, z, y) rest positions and the side outline.
+    type SideLayout = (Vec<(String, f64, f64)>, Vec<(f64, f64)>);
+
+    fn canonical() -> &'static SideLayout {
+        static R: OnceLock<SideLayout> = OnceLock::new();
         R.get_or_init(|| {
-            let bytes =
-                std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb")).unwrap();
-            let c = crate::glb::read(&bytes).unwrap();
-            c.markers
-                .iter()
-                .map(|m| (m.id.clone(), m.position.z, m.position.y))
-                .collect()
+            let c = crate::bundled::canonical().unwrap();
+            (
+                c.markers
+                    .iter()
+                    .map(|m| (m.id.clone(), m.position.z, m.position.y))
+                    .collect(),
+                crate::tui::view::side_outline(&c.skin.mesh.positions, 1.0),
+            )
         })
+    }
+
+    fn rest() -> &'static [(String, f64, f64)] {
+        &canonical().0
     }
 
     /// A marker session: the first `taken` markers taken, `skipped` ones skipped,
@@ -1061,7 +1115,9 @@ mod tests {
             description: m.map(|m| m.landmark.clone()).unwrap_or_default(),
             role: m.map(|m| m.role.clone()).unwrap_or_default(),
             diagram,
+            outline: canonical().1.clone(),
             diagram_side: side,
+            side_word: m.map(|m| m.side.to_uppercase()).unwrap_or_default(),
             source: SourcePanel {
                 name: "MicroScribe 3DX on /dev/ttyUSB0".into(),
                 tip_mm: Some([412.3, -88.1, 1520.6]),
@@ -1074,7 +1130,10 @@ mod tests {
             status_is_warning: false,
             report: ReportPanel::default(),
             rebase: None,
+            check: None,
+            end: None,
             weight_kg: None,
+            keys: crate::tui::keys::KeyContext::default(),
             help: false,
             no_color: false,
         }
@@ -1097,6 +1156,7 @@ mod tests {
             estimated: 49,
             busy: Some("morphing 38 markers".into()),
             last_ms: Some(412.0),
+            no_fit: None,
         };
         v
     }
@@ -1128,7 +1188,9 @@ mod tests {
             description: t.definition.clone(),
             role: format!("{} · {}", t.kind, t.instrument),
             diagram: Vec::new(),
+            outline: Vec::new(),
             diagram_side: DiagramSide::Left,
+            side_word: String::new(),
             source: SourcePanel {
                 name: "tape measurements, typed".into(),
                 input: Some(input.into()),
@@ -1139,7 +1201,15 @@ mod tests {
             status_is_warning: false,
             report: ReportPanel::default(),
             rebase: None,
+            check: None,
+            end: None,
             weight_kg: (current >= 10).then_some(168.75),
+            keys: crate::tui::keys::KeyContext {
+                tape: true,
+                typing: true,
+                input: !input.is_empty(),
+                ..Default::default()
+            },
             help: false,
             no_color: false,
         }

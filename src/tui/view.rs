@@ -108,6 +108,21 @@ pub struct ReportPanel {
     pub busy: Option<String>,
     /// When the last morph finished, milliseconds it took.
     pub last_ms: Option<f64>,
+    /// Why there is no fit yet, and what it still needs.
+    pub no_fit: Option<String>,
+}
+
+/// Every entry is taken or skipped: what the session ends with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EndState {
+    /// Entries taken.
+    pub taken: usize,
+    /// Entries in the protocol.
+    pub total: usize,
+    /// Ids skipped.
+    pub skipped: Vec<String>,
+    /// The outputs are written.
+    pub written: bool,
 }
 
 /// The live state of the source: the arm's tip and pedal, or the typed entry.
@@ -140,8 +155,13 @@ pub struct CaptureView {
     pub role: String,
     /// The side-view diagram's points (markers mode; empty for tape).
     pub diagram: Vec<DiagramPoint>,
+    /// The horse's filled side outline under the diagram's points (same coordinates).
+    pub outline: Vec<(f64, f64)>,
     /// The side the diagram is seen from.
     pub diagram_side: DiagramSide,
+    /// The current marker's side in large type over the diagram: `LEFT`, `RIGHT` or
+    /// `MIDLINE` (empty for tape).
+    pub side_word: String,
     /// The source's live state.
     pub source: SourcePanel,
     /// How far the last capture was from where the fit of the others expects it, cm.
@@ -156,16 +176,45 @@ pub struct CaptureView {
     /// Re-basing in progress: markers re-taken from the new base so far, and the fit's
     /// r.m.s. (mm) once three are in.
     pub rebase: Option<(usize, Option<f64>)>,
+    /// The outstanding CHECK, with its distance and limit, until it is retaken or kept.
+    pub check: Option<String>,
+    /// The end of the session, once every entry is taken or skipped.
+    pub end: Option<EndState>,
     /// Tape: the weight by the girth and length formula once both are entered, kg
     /// ([`crate::weight::formula_kg`]).
     pub weight_kg: Option<f64>,
+    /// What the keys do now (the hint bar and the help are made from it).
+    pub keys: crate::tui::keys::KeyContext,
     /// The help overlay is open.
     pub help: bool,
     /// Draw without colour (NO_COLOR).
     pub no_color: bool,
 }
 
-/// The number of entries taken.
+/// The side view's filled outline: the skin's vertices (world frame, scaled by `k` to the
+/// canonical's size) binned into 2 cm cells of the side plane (z along the body, y up), the
+/// centres of the cells any vertex falls in.
+pub fn side_outline(positions: &[glam::DVec3], k: f64) -> Vec<(f64, f64)> {
+    const CELL: f64 = 0.02;
+    let mut cells: Vec<(i32, i32)> = positions
+        .iter()
+        .filter(|p| p.is_finite())
+        .map(|p| {
+            let q = *p * k;
+            (
+                (q.z / CELL).floor().clamp(-1e6, 1e6) as i32,
+                (q.y / CELL).floor().clamp(-1e6, 1e6) as i32,
+            )
+        })
+        .collect();
+    cells.sort_unstable();
+    cells.dedup();
+    cells
+        .into_iter()
+        .map(|(z, y)| ((f64::from(z) + 0.5) * CELL, (f64::from(y) + 0.5) * CELL))
+        .collect()
+}
+
 impl CaptureView {
     /// Entries taken.
     pub fn taken(&self) -> usize {
