@@ -458,12 +458,18 @@ impl Capture {
     }
 
     /// The captured marker nearest (on the canonical) to marker `goal`, other than those in
-    /// `not`.
+    /// `not` and those under a CHECK (a point that may be wrong cannot tie a base).
     fn nearest_taken(&self, goal: usize, not: &[usize]) -> Option<usize> {
         let s = &self.session;
         let g = self.canonical.markers.get(goal)?.position;
+        let suspects = s.suspects();
         (0..s.ids.len())
-            .filter(|&i| s.taken(i) && !not.contains(&i) && i < self.canonical.markers.len())
+            .filter(|&i| {
+                s.taken(i)
+                    && !not.contains(&i)
+                    && !suspects.contains(&i)
+                    && i < self.canonical.markers.len()
+            })
             .min_by(|&a, &b| {
                 let d = |i: usize| self.canonical.markers[i].position.distance(g);
                 d(a).total_cmp(&d(b))
@@ -903,7 +909,10 @@ impl Capture {
             return;
         }
         self.writing = true;
-        self.say("writing the model, report and renders…".into(), false);
+        // A warning (the last point's CHECK) stays: the end banner says it is writing.
+        if !self.warning {
+            self.say("writing the model, report and renders…".into(), false);
+        }
         let s = Box::new(self.session.clone());
         self.submit(out, Some(s));
     }
@@ -1083,6 +1092,10 @@ impl Capture {
         });
         let check = self.outstanding_check().and_then(|i| {
             let c = s.checks[i]?;
+            // The status line says it already, at length.
+            if self.status.starts_with(&format!("CHECK {}:", s.ids[i])) {
+                return None;
+            }
             let (d, l) = versus(c.distance_mm, c.limit_mm);
             Some(format!(
                 "CHECK {}: {d} off (limit {l}) · Backspace retake · k keep",
@@ -1303,6 +1316,8 @@ mod tests {
         commands: Vec<Command>,
         /// The arm's base: readings are `base⁻¹(first-frame point)`.
         base: DVec3,
+        /// The session after each event, with the journal's length then.
+        states: Vec<(usize, Session)>,
     }
 
     impl Bench {
@@ -1317,12 +1332,15 @@ mod tests {
                 journal,
                 commands,
                 base: DVec3::ZERO,
+                states: Vec::new(),
             }
         }
 
         fn send(&mut self, ev: Event) {
             let more = self.c.handle(ev, &mut self.journal).expect("journal");
             self.commands.extend(more);
+            self.states
+                .push((self.journal.len(), self.c.session().clone()));
         }
 
         fn key(&mut self, k: Key) {
@@ -1650,6 +1668,46 @@ mod tests {
     }
 
     #[test]
+    fn a_journal_cut_after_any_entry_resumes_to_the_state_the_screen_showed() {
+        let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
+        b.take(12);
+        b.touch(DVec3::new(0.0, 40.0, 0.0));
+        b.key(Key::Char('k'));
+        b.key(Key::Char('s'));
+        b.key(Key::Char('l'));
+        b.base = DVec3::new(250.0, 10.0, 0.0);
+        b.take(2);
+        b.key(Key::Esc);
+        b.key(Key::Char('l'));
+        b.take(3);
+        b.key(Key::Char('l'));
+        b.take(4);
+        b.key(Key::Backspace);
+        b.take(1);
+        assert!(b.journal.iter().any(|e| matches!(e, Entry::Rebase { .. })));
+        // A kill lands between two journal lines: whatever was on screen then is what a
+        // resume of the lines so far gives (the cursor aside, which is not journaled).
+        for (n, shown) in &b.states {
+            let r = reread(&b.journal[..*n]);
+            assert_eq!(r.points.len(), shown.points.len());
+            for (a, c) in r.points.iter().zip(&shown.points) {
+                assert_eq!(a.is_some(), c.is_some(), "after {n} lines");
+                if let (Some(a), Some(c)) = (a, c) {
+                    assert!(a.distance(*c) < 1e-9, "after {n} lines");
+                }
+            }
+            assert_eq!(r.skipped, shown.skipped, "after {n} lines");
+            assert_eq!(r.checks, shown.checks, "after {n} lines");
+            assert_eq!(r.bases.len(), shown.bases.len(), "after {n} lines");
+            assert_eq!(
+                r.rebase.as_ref().map(|x| (x.points.len(), x.next)),
+                shown.rebase.as_ref().map(|x| (x.points.len(), x.next)),
+                "after {n} lines"
+            );
+        }
+    }
+
+    #[test]
     fn the_end_lists_what_was_skipped_and_quits_without_asking_once_written() {
         let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
         b.take(20);
@@ -1673,6 +1731,16 @@ mod tests {
         insta::assert_snapshot!("end", b.screen());
         b.key(Key::Char('q'));
         assert!(b.c.quit());
+    }
+
+    #[test]
+    fn a_check_on_the_last_marker_is_not_hidden_by_the_writing() {
+        let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
+        b.take(88);
+        b.touch(DVec3::new(0.0, 30.0, 0.0));
+        assert!(b.c.session().complete());
+        assert!(b.c.status().starts_with("CHECK"), "{}", b.c.status());
+        assert!(b.c.view().end.is_some_and(|e| !e.written));
     }
 
     #[test]
