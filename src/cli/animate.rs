@@ -141,6 +141,16 @@ fn print_summary(
         "  skin: worst frame {} of the stride has {} torn edges and {} new folds (largest edge ratio {:.1})",
         q.frame, q.torn_edges, q.new_folds, q.max_edge_ratio
     )?;
+    let o = &s.components_outside_mm;
+    writeln!(
+        out,
+        "  components: at most {:.1} mm outside the skin ({} in frame {}; {} vertex-frames beyond {} mm)",
+        o.max,
+        if o.component.is_empty() { "none" } else { &o.component },
+        o.frame,
+        o.vertices_beyond_limit,
+        crate::model::containment::LIMIT_MM
+    )?;
     Ok(())
 }
 

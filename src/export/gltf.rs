@@ -81,6 +81,22 @@ pub struct AnimationSummary {
     /// The worst frame of the stride for the skin: torn edges and new folds against the
     /// model's own rest skin (`morph::skin_quality`), and which frame.
     pub skin_quality: WorstFrame,
+    /// The frame of the stride where a component reaches farthest outside the skin
+    /// ([`crate::model::containment`]).
+    pub components_outside_mm: OutsideFrame,
+}
+
+/// The frame of a stride whose components reach farthest through the skin.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct OutsideFrame {
+    /// Largest distance of a bone, muscle or tissue vertex outside the posed skin, mm.
+    pub max: f64,
+    /// Frame of the stride.
+    pub frame: usize,
+    /// The component (`bone …`, `muscle …`, `tissue …`).
+    pub component: String,
+    /// Component vertices beyond the 5 mm limit, summed over the stride's frames.
+    pub vertices_beyond_limit: usize,
 }
 
 /// The frame of a stride whose skin is least whole.
@@ -173,6 +189,22 @@ pub fn walk(
     let check = crate::morph::skin_quality::SkinCheck::new(&model.skin.mesh);
     let relax = crate::morph::skin_relax::SkinRelax::new(&model.skin.mesh);
     let mut qualities = Vec::with_capacity(per);
+    let mut outside = OutsideFrame::default();
+    let neighbours = model.skin.mesh.vertex_neighbours();
+    // Bone and tissue vertices within 3 cm of the skin at rest: the ones a pose can bring
+    // to it.
+    let near = crate::model::containment::near_skin(model, 0.03);
+    let rigid_names: Vec<String> = model
+        .bones
+        .iter()
+        .map(|b| format!("bone {}", b.name))
+        .chain(model.tissues.iter().map(|t| format!("tissue {}", t.name)))
+        .collect();
+    let muscle_names: Vec<String> = model
+        .muscles
+        .iter()
+        .map(|m| format!("muscle {}", m.name))
+        .collect();
     for (k, f) in frames.iter().enumerate() {
         let world = f.pose.world(model);
         let lift = DAffine3::from_translation(-travel(k));
@@ -198,15 +230,51 @@ pub fn walk(
             let shapes = model.muscle_shapes(&world);
             let start = Instant::now();
             let mut skin = weights.deform(model, &world, &shapes);
-            let mended = relax.mend(&check, &mut skin, &[]);
+            relax.mend(&check, &mut skin, &[]);
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
-            qualities.push(mended.quality);
+            // The components inside the posed skin: the skin over a bone or tissue that
+            // reaches it, the muscles under it.
+            let posed = crate::anim::baked(model, &world, Vec::new());
+            let meshes: Vec<crate::geometry::TriMesh> = posed
+                .bone_meshes_world()
+                .into_iter()
+                .chain(posed.tissue_meshes_world())
+                .collect();
+            let picked: Vec<Vec<DVec3>> = meshes
+                .iter()
+                .zip(&near)
+                .map(|(m, keep)| keep.iter().map(|&i| m.positions[i]).collect())
+                .collect();
+            let rigid: Vec<(&str, &[DVec3])> = rigid_names
+                .iter()
+                .zip(&picked)
+                .map(|(n, p)| (n.as_str(), &p[..]))
+                .collect();
+            let mut muscles: Vec<Vec<DVec3>> = shapes.iter().map(|s| s.mesh().positions).collect();
+            let names: Vec<&str> = muscle_names.iter().map(String::as_str).collect();
+            let o = crate::model::containment::tuck(
+                &mut skin,
+                &model.skin.mesh.triangles,
+                &neighbours,
+                &mut muscles,
+                &names,
+                &rigid,
+            )
+            .outside;
+            // Judged as written: mended and tucked.
+            qualities.push(check.of(&skin));
+            outside.vertices_beyond_limit += o.vertices_beyond_limit;
+            if o.max_mm > outside.max || k == 0 {
+                outside.max = o.max_mm;
+                outside.frame = k;
+                outside.component = o.component;
+            }
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
             clip.muscles.push(
-                shapes
+                muscles
                     .iter()
-                    .map(|s| s.mesh().positions.iter().map(|p| *p - shift).collect())
+                    .map(|m| m.iter().map(|p| *p - shift).collect())
                     .collect(),
             );
         }
@@ -269,6 +337,7 @@ pub fn walk(
         poll_range_mm: range(&heights("poll")),
         rest: None,
         skin_quality,
+        components_outside_mm: outside,
     };
     Ok(Animation {
         clip,

@@ -5,6 +5,7 @@
 //! These are plain data types shared by every stage (builder, morph, animation, export).
 
 mod anchor;
+pub mod containment;
 mod muscle;
 mod validate;
 
