@@ -146,7 +146,11 @@ fn print_summary(
         out,
         "  components: at most {:.1} mm outside the skin ({} in frame {}; {} vertex-frames beyond {} mm)",
         o.max,
-        if o.component.is_empty() { "none" } else { &o.component },
+        if o.component.is_empty() {
+            "none"
+        } else {
+            &o.component
+        },
         o.frame,
         o.vertices_beyond_limit,
         crate::model::containment::LIMIT_MM

@@ -190,7 +190,6 @@ pub fn walk(
     let relax = crate::morph::skin_relax::SkinRelax::new(&model.skin.mesh);
     let mut qualities = Vec::with_capacity(per);
     let mut outside = OutsideFrame::default();
-    let neighbours = model.skin.mesh.vertex_neighbours();
     // Bone and tissue vertices within 3 cm of the skin at rest: the ones a pose can bring
     // to it.
     let near = crate::model::containment::near_skin(model, 0.03);
@@ -230,10 +229,10 @@ pub fn walk(
             let shapes = model.muscle_shapes(&world);
             let start = Instant::now();
             let mut skin = weights.deform(model, &world, &shapes);
-            relax.mend(&check, &mut skin, &[]);
+            let mended = relax.mend(&check, &mut skin, &[]);
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
-            // The components inside the posed skin: the skin over a bone or tissue that
-            // reaches it, the muscles under it.
+            // How far the components reach through the posed skin (bones and tissue
+            // near the skin at rest, every muscle as reshaped for the pose).
             let posed = crate::anim::baked(model, &world, Vec::new());
             let meshes: Vec<crate::geometry::TriMesh> = posed
                 .bone_meshes_world()
@@ -245,24 +244,18 @@ pub fn walk(
                 .zip(&near)
                 .map(|(m, keep)| keep.iter().map(|&i| m.positions[i]).collect())
                 .collect();
-            let rigid: Vec<(&str, &[DVec3])> = rigid_names
+            let muscles: Vec<Vec<DVec3>> = shapes.iter().map(|s| s.mesh().positions).collect();
+            let parts: Vec<(&str, &[DVec3])> = rigid_names
                 .iter()
                 .zip(&picked)
+                .chain(muscle_names.iter().zip(&muscles))
                 .map(|(n, p)| (n.as_str(), &p[..]))
                 .collect();
-            let mut muscles: Vec<Vec<DVec3>> = shapes.iter().map(|s| s.mesh().positions).collect();
-            let names: Vec<&str> = muscle_names.iter().map(String::as_str).collect();
-            let o = crate::model::containment::tuck(
-                &mut skin,
-                &model.skin.mesh.triangles,
-                &neighbours,
-                &mut muscles,
-                &names,
-                &rigid,
-            )
-            .outside;
-            // Judged as written: mended and tucked.
-            qualities.push(check.of(&skin));
+            let o = crate::model::containment::outside_of(
+                &crate::geometry::TriMesh::new(skin.clone(), model.skin.mesh.triangles.clone()),
+                &parts,
+            );
+            qualities.push(mended.quality);
             outside.vertices_beyond_limit += o.vertices_beyond_limit;
             if o.max_mm > outside.max || k == 0 {
                 outside.max = o.max_mm;

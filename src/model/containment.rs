@@ -57,7 +57,7 @@ pub fn outside_of(
             let Some(s) = signed(&bvh, skin, &normals, *p, SEARCH_M) else {
                 continue;
             };
-            let d = s.distance.max(0.0) * 1e3;
+            let d = s.max(0.0) * 1e3;
             if d > LIMIT_MM {
                 out.vertices_beyond_limit += 1;
             }
@@ -69,30 +69,6 @@ pub fn outside_of(
     }
     out
 }
-
-/// How far inside the skin [`tuck`] leaves every component, metres: a skin is not thinner.
-pub const MARGIN_M: f64 = 0.002;
-
-/// What [`tuck`] moved, and the components against the skin after it.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Tucked {
-    /// Skin vertices pushed out over a bone or tissue.
-    pub skin_moved: usize,
-    /// The largest push, metres.
-    pub skin_max_m: f64,
-    /// Muscle vertices pulled in under the skin.
-    pub muscle_moved: usize,
-    /// Every given component against the skin as tucked.
-    pub outside: ComponentsOutside,
-}
-
-/// Push rounds of [`tuck`] at most: each pushes the skin out by what is still missing,
-/// and a bend's skin takes a few (a flexed hind cannon: 12 mm, 8, 4, then none); three
-/// keep the walk's cost within its budget.
-const ROUNDS: usize = 3;
-
-/// A component's vertices for [`tuck`]: its name and positions (world frame).
-pub type Part<'a> = (&'a str, &'a [DVec3]);
 
 /// The vertices of each bone, then each tissue, of `model` at rest that lie within
 /// `depth` metres of its skin (or outside it): the only ones a pose can bring through the
@@ -112,152 +88,24 @@ pub fn near_skin(model: &Canonical, depth: f64) -> Vec<Vec<usize>> {
         .map(|m| {
             (0..m.positions.len())
                 .filter(|&i| {
-                    signed(&bvh, skin, &normals, m.positions[i], depth)
-                        .is_some_and(|s| s.distance > -depth)
+                    signed(&bvh, skin, &normals, m.positions[i], depth).is_some_and(|s| s > -depth)
                 })
                 .collect()
         })
         .collect()
 }
 
-/// The skin at `skin` (vertex positions over `triangles`, with `neighbours` from
-/// [`crate::geometry::TriMesh::vertex_neighbours`]) made to hold the components: where a
-/// rigid component's vertex (`rigid`: bones and tissue, which ride their segments) comes
-/// within [`MARGIN_M`] of the skin or passes it, the skin is pushed out over it, the push
-/// fading over three rings of neighbours; then every muscle vertex (`muscles`, reshaped
-/// per pose, named by `muscle_names`) that is outside or nearer than the margin is pulled
-/// in to the margin, where a tendon lies under the skin. A walk frame's strands of
-/// lower-leg muscle that stand out of a flexed cannon (a muscle reshaped from its
-/// attachments spans a bent joint as a chord) end under the skin.
-pub fn tuck(
-    skin: &mut [DVec3],
-    triangles: &[[u32; 3]],
-    neighbours: &[Vec<u32>],
-    muscles: &mut [Vec<DVec3>],
-    muscle_names: &[&str],
-    rigid: &[Part],
-) -> Tucked {
-    let mut out = Tucked::default();
-    if triangles.is_empty() {
-        return out;
-    }
-    let mut mesh = crate::geometry::TriMesh::new(skin.to_vec(), triangles.to_vec());
-    let mut bvh = Bvh::new(&mesh);
-    let mut normals = mesh.vertex_normals();
-    for _ in 0..ROUNDS {
-        // Each skin vertex's push: toward and past the component vertex that reaches
-        // farthest beyond it (along the skin's normal where the vertex is still inside but
-        // too near; along the way out where it is through, which holds where a bend has
-        // turned the skin's normals).
-        let mut push = vec![DVec3::ZERO; skin.len()];
-        for (_, part) in rigid {
-            for p in *part {
-                let Some(d) = signed(&bvh, &mesh, &normals, *p, SEARCH_M) else {
-                    continue;
-                };
-                let need = d.depth_short();
-                if need > 0.0 {
-                    let dir = if d.distance > 0.0 {
-                        (*p - d.point).normalize_or(d.normal)
-                    } else {
-                        d.normal
-                    };
-                    for v in triangles[d.triangle] {
-                        let k = v as usize;
-                        if need > push[k].length() {
-                            push[k] = dir * need;
-                        }
-                    }
-                }
-            }
-        }
-        if push.iter().all(|p| *p == DVec3::ZERO) {
-            break;
-        }
-        // Spread over three rings, fading, so the skin bulges smoothly over the bone.
-        for _ in 0..3 {
-            let was = push.clone();
-            for (k, ns) in neighbours.iter().enumerate() {
-                for n in ns {
-                    let q = was[*n as usize] * 0.6;
-                    if q.length_squared() > push[k].length_squared() {
-                        push[k] = q;
-                    }
-                }
-            }
-        }
-        for (k, p) in push.iter().enumerate() {
-            if *p != DVec3::ZERO {
-                skin[k] += *p;
-                out.skin_moved += 1;
-                out.skin_max_m = out.skin_max_m.max(p.length());
-            }
-        }
-        mesh = crate::geometry::TriMesh::new(skin.to_vec(), triangles.to_vec());
-        bvh = Bvh::new(&mesh);
-        normals = mesh.vertex_normals();
-    }
-    let mut look = |name: &str, d: f64| {
-        let mm = d.max(0.0) * 1e3;
-        if mm > LIMIT_MM {
-            out.outside.vertices_beyond_limit += 1;
-        }
-        if mm > out.outside.max_mm {
-            out.outside.max_mm = mm;
-            out.outside.component = name.to_string();
-        }
-    };
-    for (m, name) in muscles.iter_mut().zip(muscle_names) {
-        for p in m.iter_mut() {
-            let Some(d) = signed(&bvh, &mesh, &normals, *p, SEARCH_M) else {
-                continue;
-            };
-            if d.depth_short() > 0.0 {
-                *p = d.point - d.normal * MARGIN_M;
-                out.muscle_moved += 1;
-            } else {
-                look(name, d.distance);
-            }
-        }
-    }
-    for (name, part) in rigid {
-        for p in *part {
-            if let Some(d) = signed(&bvh, &mesh, &normals, *p, SEARCH_M) {
-                look(name, d.distance);
-            }
-        }
-    }
-    out
-}
-
-/// A point's place against the skin.
-struct Signed {
-    /// Closest skin point.
-    point: DVec3,
-    /// Skin normal there (unit).
-    normal: DVec3,
-    /// Distance, positive outside.
-    distance: f64,
-    triangle: usize,
-}
-
-impl Signed {
-    /// How much deeper the point must be to lie [`MARGIN_M`] inside (0 when it does).
-    fn depth_short(&self) -> f64 {
-        (MARGIN_M + self.distance).max(0.0)
-    }
-}
-
-/// `p` against the skin `mesh` (its `bvh` and vertex `normals`), searching `reach`; `None`
-/// when no skin is that near (then it is deep inside). Outside is confirmed by the ray
-/// crossings, as in [`components_outside`].
+/// `p`'s signed distance from the skin `mesh` (its `bvh` and vertex `normals`), positive
+/// outside, searching `reach`; `None` when no skin is that near (then it is deep inside).
+/// The side is the skin's interpolated normal at the closest point, confirmed by the ray
+/// crossings where it says outside (near a crease or a thin part the normal can mislead).
 fn signed(
     bvh: &Bvh,
     mesh: &crate::geometry::TriMesh,
     normals: &[DVec3],
     p: DVec3,
     reach: f64,
-) -> Option<Signed> {
+) -> Option<f64> {
     let c = bvh.closest_point(p, reach)?;
     let [a, b, d] = mesh.triangles[c.triangle as usize].map(|i| i as usize);
     let w = barycentric(
@@ -266,14 +114,9 @@ fn signed(
         mesh.positions[b],
         mesh.positions[d],
     );
-    let normal = (normals[a] * w.x + normals[b] * w.y + normals[d] * w.z).normalize_or_zero();
+    let normal = normals[a] * w.x + normals[b] * w.y + normals[d] * w.z;
     let out = (p - c.point).dot(normal) > 0.0 && crossings(bvh, p).is_multiple_of(2);
-    Some(Signed {
-        point: c.point,
-        normal,
-        distance: if out { c.distance } else { -c.distance },
-        triangle: c.triangle as usize,
-    })
+    Some(if out { c.distance } else { -c.distance })
 }
 
 /// How many times a ray from `p` (in a fixed direction, oblique to the body's axes)
@@ -328,34 +171,5 @@ mod tests {
         assert!(moved.max_mm > base.max_mm + 50.0, "{base:?} {moved:?}");
         assert_eq!(moved.component, format!("bone {name}"));
         assert!(moved.vertices_beyond_limit > base.vertices_beyond_limit);
-    }
-
-    #[test]
-    fn the_rest_skin_tucked_over_its_bones_holds_every_one() {
-        let m = crate::glb::test_canonical();
-        let meshes: Vec<crate::geometry::TriMesh> = m
-            .bone_meshes_world()
-            .into_iter()
-            .chain(m.tissue_meshes_world())
-            .collect();
-        let names: Vec<String> = (0..meshes.len()).map(|k| format!("part {k}")).collect();
-        let rigid: Vec<Part> = names
-            .iter()
-            .zip(&meshes)
-            .map(|(n, p)| (n.as_str(), &p.positions[..]))
-            .collect();
-        let before = components_outside(m);
-        assert!(before.max_mm > LIMIT_MM, "{before:?}");
-        let mut skin = m.skin.mesh.positions.clone();
-        let t = tuck(
-            &mut skin,
-            &m.skin.mesh.triangles,
-            &m.skin.mesh.vertex_neighbours(),
-            &mut [],
-            &[],
-            &rigid,
-        );
-        assert!(t.outside.max_mm <= LIMIT_MM, "{t:?}");
-        assert!(t.skin_max_m < 0.03, "{t:?}");
     }
 }
