@@ -428,7 +428,7 @@ fn the_tape_flow_takes_units_skips_and_flags_a_typo() {
         }
     }
     assert_eq!(journal_count(&session, "measurement"), entered);
-    t.wait_for("wrote markers", Duration::from_secs(60));
+    t.wait_for("wrote tape.csv", Duration::from_secs(60));
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(session.join("report.json")).expect("report"))
             .expect("json");

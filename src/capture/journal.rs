@@ -74,6 +74,12 @@ pub enum Entry {
         /// Marker id.
         next: String,
     },
+    /// During re-basing: a re-touch dropped from the fit (a bad touch, or a marker whose
+    /// first capture was wrong).
+    RebaseDrop {
+        /// Marker id.
+        id: String,
+    },
     /// Re-basing abandoned.
     RebaseCancelled,
     /// A capture was far from where the others put it (shown as `CHECK`).

@@ -152,7 +152,6 @@ impl Capture {
         if c.kind.has_base()
             && c.session.mode == Mode::Markers
             && taken > 0
-            && !c.session.complete()
             && c.session.rebase.is_none()
         {
             // The arm may have moved while the session was closed: one touch of a marker
@@ -307,16 +306,22 @@ impl Capture {
                 if self.session.finished || self.session.taken_count() == 0 {
                     self.quit = true;
                 } else {
-                    let left = (0..self.session.ids.len())
-                        .filter(|&i| !self.session.taken(i) && !self.session.skipped[i])
+                    let s = &self.session;
+                    let left = (0..s.ids.len())
+                        .filter(|&i| !s.taken(i) && !s.skipped[i])
                         .count();
+                    let skipped = s.skipped.iter().filter(|k| **k).count();
+                    let mut counts = format!("{} of {} taken", s.taken_count(), s.ids.len());
+                    if skipped > 0 {
+                        counts.push_str(&format!(", {skipped} skipped"));
+                    }
+                    if left > 0 {
+                        counts.push_str(&format!(", {left} left"));
+                    }
                     self.quitting = true;
                     self.say(
                         format!(
-                            "quit with {} of {} taken{}, outputs not written? q again to quit (everything is journaled: `canter capture --session DIR` resumes), any other key to stay",
-                            self.session.taken_count(),
-                            self.session.ids.len(),
-                            if left > 0 { format!(" and {left} left") } else { String::new() }
+                            "quit with {counts}, outputs not written? q again to quit (everything is journaled: `canter capture --session DIR` resumes), any other key to stay"
                         ),
                         true,
                     );
@@ -438,6 +443,26 @@ impl Capture {
         journal: &mut dyn Record,
         out: &mut Vec<Command>,
     ) -> Result<(), JournalError> {
+        if let Some(r) = &self.session.rebase {
+            // While re-basing, Backspace drops the selected marker's touch from the fit.
+            let i = self.session.current;
+            if r.points.iter().any(|(k, _)| *k == i) {
+                let id = self.session.ids[i].clone();
+                if self.record(Entry::RebaseDrop { id: id.clone() }, journal)? {
+                    self.say(
+                        format!("dropped {id}'s touch from the re-base: touch another marker"),
+                        false,
+                    );
+                }
+            } else {
+                self.say(
+                    "while re-basing, Backspace drops the selected marker's touch; this one is not touched"
+                        .into(),
+                    false,
+                );
+            }
+            return Ok(());
+        }
         let s = &self.session;
         let n = s.ids.len();
         let target = self.outstanding_check().or_else(|| {
@@ -988,8 +1013,13 @@ impl Capture {
                     self.record(Entry::Finish, journal)?;
                 }
                 self.say(
-                    "wrote markers, morphed.glb, rest.glb, report.json, report.txt and renders/"
-                        .into(),
+                    format!(
+                        "wrote {}, morphed.glb, rest.glb, report.json, report.txt and renders/",
+                        match self.session.mode {
+                            Mode::Markers => "markers.csv",
+                            Mode::Tape => "tape.csv",
+                        }
+                    ),
                     false,
                 );
             }
@@ -1247,6 +1277,11 @@ pub fn parse_point(text: &str) -> Result<DVec3, String> {
 /// against the measurement's plausible range.
 pub fn parse_measurement(id: &str, text: &str) -> Result<f64, String> {
     let t = text.trim();
+    if t.is_empty() {
+        return Err(format!(
+            "type the {id} with its unit, e.g. `102 cm`, `40.5 in` or `14.2 hh`, then Enter"
+        ));
+    }
     let split = t.find(|c: char| c.is_alphabetic()).ok_or_else(|| {
         format!(
             "give the unit too: `{} cm`, `{} in` …",
@@ -1255,10 +1290,12 @@ pub fn parse_measurement(id: &str, text: &str) -> Result<f64, String> {
         )
     })?;
     let (num, unit) = t.split_at(split);
-    let v: f64 = num
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{}` is not a number", crate::clip::line(num.trim())))?;
+    let v: f64 = num.trim().parse().map_err(|_| {
+        format!(
+            "`{}` is not a value with a unit: type e.g. `102 cm`",
+            crate::clip::line(t)
+        )
+    })?;
     if crate::input::is_hands(unit) {
         let range = crate::input::TapeSheet::plausible_range(id).unwrap_or((0.0, f64::MAX));
         return crate::input::hands_within(id, v, range);
@@ -1744,6 +1781,60 @@ mod tests {
     }
 
     #[test]
+    fn a_point_changed_after_the_outputs_makes_them_stale_and_they_are_written_again() {
+        let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
+        while !b.c.session().complete() {
+            b.take(1);
+        }
+        b.send(Event::Written(Ok(())));
+        assert!(b.c.session().finished);
+        let n = b.commands.len();
+        b.touch(DVec3::new(0.0, 40.0, 0.0));
+        assert!(
+            !b.c.session().finished,
+            "the written outputs no longer match"
+        );
+        assert!(
+            b.commands[n..].iter().any(|c| matches!(
+                c,
+                Command::Morph(Job {
+                    outputs: Some(_),
+                    ..
+                })
+            )),
+            "written again"
+        );
+        assert!(!b.c.view().end.expect("end").written);
+        b.key(Key::Char('q'));
+        assert!(!b.c.quit(), "q asks while they are stale");
+        // Resumed, a finished session with an arm asks for its touch too.
+        let r = Bench::from(reread(&b.journal), SourceKind::Arm, b.journal.clone());
+        assert!(r.c.status().contains("RESUMED"), "{}", r.c.status());
+    }
+
+    #[test]
+    fn backspace_while_re_basing_drops_the_selected_touch() {
+        let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
+        b.take(12);
+        b.key(Key::Char('l'));
+        b.base = DVec3::new(200.0, 0.0, 0.0);
+        b.take(1);
+        let touched = b.c.session().rebase.as_ref().expect("re-basing").points[0].0;
+        b.c.session.current = touched;
+        b.key(Key::Backspace);
+        assert!(matches!(b.last(), Entry::RebaseDrop { .. }));
+        assert!(
+            b.c.session()
+                .rebase
+                .as_ref()
+                .expect("re-basing")
+                .points
+                .is_empty()
+        );
+        assert!(b.c.session().taken(touched), "the first capture stays");
+    }
+
+    #[test]
     fn the_right_side_view_for_a_right_side_marker() {
         let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
         let first_right =
@@ -1847,6 +1938,11 @@ mod tests {
         b.keys("abc");
         b.key(Key::Enter);
         assert!(b.c.view().status_is_warning);
+        assert!(
+            b.c.status().contains("`abc` is not a value"),
+            "{}",
+            b.c.status()
+        );
         assert_eq!(
             b.c.view().source.input.as_deref(),
             Some("abc"),

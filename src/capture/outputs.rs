@@ -64,11 +64,14 @@ pub fn session_outputs(
         .context("cannot stand the morphed horse in the canonical's posture")?;
     files.push(("morphed.glb".into(), crate::glb::write(&run.morph.model)?));
     files.push(("rest.glb".into(), crate::glb::write(&rest)?));
+    let mut report = run.report.clone();
+    let t = &report.timings_ms;
+    report.timings_ms.total = t.components + t.skin + t.report;
     files.push((
         "report.json".into(),
-        serde_json::to_string_pretty(&run.report)?.into_bytes(),
+        serde_json::to_string_pretty(&report)?.into_bytes(),
     ));
-    files.push(("report.txt".into(), run.report.text().into_bytes()));
+    files.push(("report.txt".into(), report.text().into_bytes()));
     use crate::render::{RenderOptions, View};
     use crate::scene::Layer;
     for (name, view, layers) in [

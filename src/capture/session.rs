@@ -199,6 +199,7 @@ impl Session {
             )),
             Entry::Start { .. } | Entry::RebaseCancelled | Entry::Finish => Ok(()),
             Entry::RebaseStart { next } => known(next, Mode::Markers),
+            Entry::RebaseDrop { id } => known(id, Mode::Markers),
             Entry::Keep { id } => known(id, Mode::Markers),
             Entry::Capture {
                 id,
@@ -307,8 +308,19 @@ impl Session {
         self.bases.len() - 1
     }
 
-    /// Folds one journaled entry into the state.
+    /// Folds one journaled entry into the state. A change to the points after the outputs
+    /// were written makes them stale: the session is no longer finished.
     pub fn apply(&mut self, e: &Entry) {
+        if matches!(
+            e,
+            Entry::Capture { .. }
+                | Entry::Measurement { .. }
+                | Entry::Skip { .. }
+                | Entry::Retake { .. }
+                | Entry::Rebase { .. }
+        ) {
+            self.finished = false;
+        }
         let after = |s: &mut Session, i: usize| {
             s.current = s.next_todo(i).unwrap_or(i);
         };
@@ -367,6 +379,11 @@ impl Session {
                 self.leave_rebase();
             }
             Entry::RebaseCancelled => self.leave_rebase(),
+            Entry::RebaseDrop { id } => {
+                if let (Some(i), Some(r)) = (self.index(id), self.rebase.as_mut()) {
+                    r.points.retain(|(k, _)| *k != i);
+                }
+            }
             Entry::Check {
                 id,
                 distance_mm,

@@ -48,7 +48,14 @@ pub enum NoFit {
 
 impl NoFit {
     fn of(e: &anyhow::Error) -> NoFit {
-        match e.downcast_ref::<MorphError>() {
+        let morph =
+            e.downcast_ref::<MorphError>().or_else(|| match e
+                .downcast_ref::<crate::morph::sheet_fit::SheetFitError>()
+            {
+                Some(crate::morph::sheet_fit::SheetFitError::Morph(m)) => Some(m),
+                _ => None,
+            });
+        match morph {
             Some(MorphError::TooFewMarkers {
                 taken,
                 need,

@@ -112,7 +112,7 @@ pub fn draw(frame: &mut Frame, view: &CaptureView) {
     };
     if area.width < MIN_WIDTH || area.height < MIN_HEIGHT {
         let msg = format!(
-            "terminal too small ({}x{}); need at least 80x24",
+            "terminal too small ({}x{}); need at least 40x10 (80x24 shows everything)",
             area.width, area.height
         );
         frame.render_widget(
@@ -144,8 +144,8 @@ pub fn draw(frame: &mut Frame, view: &CaptureView) {
             v.into_iter().map(|l| format!(" {l}")).collect::<Vec<_>>()
         });
     let banner = view.rebase.map(|(n, rms)| {
-        let head = "RE-BASING: take 3 markers already captured from the new base";
-        let mut tail = format!("{n}/3 taken");
+        let head = "RE-BASING: touch markers already captured, from the new base";
+        let mut tail = format!("{n} touched (3 needed)");
         if let Some(r) = rms {
             tail.push_str(&format!(", r.m.s. {r:.1} mm"));
         }
@@ -367,6 +367,10 @@ fn entry_lines(view: &CaptureView, th: Theme, w: usize) -> Vec<Line<'static>> {
             (true, _, Some(was)) => Some((format!("flagged, {was}"), th.flagged())),
             (true, _, None) => Some(("flagged: retake?".to_string(), th.flagged())),
             (false, RowState::Taken, Some(was)) => Some((was, th.faint())),
+            (false, RowState::Taken, None) if view.keys.rebasing => Some((
+                "taken: touch it again from the new base".to_string(),
+                th.faint(),
+            )),
             (false, RowState::Taken, None) => {
                 Some(("taken: capturing again replaces it".to_string(), th.faint()))
             }

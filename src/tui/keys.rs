@@ -99,7 +99,7 @@ pub const KEYS: &[Binding] = &[
         keys: &[Key::Backspace],
         names: "Backspace",
         short: "Bksp",
-        help: "retake the point under a CHECK, else the previous one",
+        help: "retake the point under a CHECK, else the previous one; while re-basing, drop the selected touch",
         scope: Scope::Both,
     },
     Binding {
@@ -287,8 +287,15 @@ pub fn hints(c: &KeyContext) -> Vec<(&'static Binding, &'static str)> {
             (Action::Capture, "touch"),
             (Action::Rebase, "accept"),
             (Action::Cancel, "cancel"),
+            (Action::Retake, "drop touch"),
             (Action::Select, "select"),
             (Action::Help, "help"),
+        ]
+    } else if c.typing && c.input {
+        &[
+            (Action::Capture, "record"),
+            (Action::Select, "select"),
+            (Action::Interrupt, "quit"),
         ]
     } else if c.check {
         &[
