@@ -683,6 +683,9 @@ pub struct MorphReport {
     /// Whether the morphed skin is whole: torn edges and new folds against the canonical's.
     #[serde(default)]
     pub skin_quality: crate::morph::skin_quality::SkinQuality,
+    /// How far the morphed components reach outside the morphed skin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub components_outside: Option<crate::model::containment::ComponentsOutside>,
     /// For tape input: how many morphs the fit to the sheet ran
     /// ([`crate::morph::sheet_fit`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -805,6 +808,9 @@ impl MorphReport {
                 w.length_m * 100.0,
                 w.difference_pct
             );
+        }
+        if let Some(o) = &self.components_outside {
+            let _ = writeln!(s, "components outside the skin: {}", o.describe());
         }
         let q = &self.skin_quality;
         let _ = writeln!(
@@ -1028,6 +1034,7 @@ pub fn morph_input(
             (markers(&m, &[]), rows)
         }
     };
+    let outside = crate::model::containment::components_outside(&m.model);
     timings.report = ms(t);
     let o = rbf.options;
     let mut report = MorphReport {
@@ -1053,6 +1060,7 @@ pub fn morph_input(
         truth: None,
         posture: posture_of(&m, canonical),
         skin_quality: mended.quality,
+        components_outside: Some(outside),
         sheet_fit_steps: steps,
         weight: weight_of(&m, tape.as_ref().map(|(v, _)| v.as_slice())),
     };

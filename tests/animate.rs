@@ -66,6 +66,11 @@ fn a_morphed_pony_walks_into_a_valid_glb() {
     assert_eq!(s["withers_rises"].as_u64(), Some(2), "{s}");
     let withers = s["withers_range_mm"].as_f64().expect("withers_range_mm");
     assert!((10.0..=100.0).contains(&withers), "{s}");
+    // The frame whose components reach farthest through the skin, named.
+    let o = &s["components_outside_mm"];
+    assert!(o["max"].as_f64().is_some_and(|v| v >= 0.0), "{s}");
+    assert!(o["frame"].as_u64().is_some(), "{s}");
+    assert!(o["component"].is_string(), "{s}");
     // The stride's least whole frame is reported, within the stride.
     let q = &s["skin_quality"];
     assert!(q["torn_edges"].is_u64() && q["new_folds"].is_u64(), "{s}");

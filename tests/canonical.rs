@@ -58,6 +58,11 @@ fn info_reports_the_layers_computed_from_the_model() {
     assert!((1.58..=1.68).contains(&wh), "withers height {wh}");
     let bl = v["body_length_m"].as_f64().expect("length");
     assert!((1.55..=1.75).contains(&bl), "body length {bl}");
+    // The components against the skin: today a coffin bone reaches 16.8 mm through the
+    // hoof wall (10 vertices beyond 5 mm); the info says which.
+    let out = &v["components_outside"];
+    assert!(out["max_mm"].as_f64().is_some_and(|m| m >= 0.0), "{out}");
+    assert!(out["component"].is_string(), "{out}");
 }
 
 #[test]

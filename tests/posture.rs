@@ -150,6 +150,11 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
         serde_json::from_slice(&std::fs::read(dir.path().join("m/report.json")).unwrap()).unwrap();
     assert!(report["skin_quality"]["torn_edges"].is_u64());
     assert!(report["skin_quality"]["new_folds"].is_u64());
+    // The morphed components against the morphed skin, in the report and its summary.
+    assert!(text.contains("components outside the skin:"), "{text}");
+    let out = &report["components_outside"];
+    assert!(out["max_mm"].as_f64().is_some_and(|v| v >= 0.0), "{out}");
+    assert!(out["vertices_beyond_limit"].is_u64(), "{out}");
     assert!(report["truth"]["skin_distance_pct"]["mean"].is_f64());
     assert!(report["truth"]["joint_angle_deg"]["rms"].is_f64());
     let skull = report["posture"]

@@ -142,18 +142,16 @@ fn print_summary(
         q.frame, q.torn_edges, q.new_folds, q.max_edge_ratio
     )?;
     let o = &s.components_outside_mm;
+    let worst = crate::model::containment::ComponentsOutside {
+        max_mm: o.max,
+        component: o.component.clone(),
+        vertices_beyond_limit: o.vertices_beyond_limit,
+    };
     writeln!(
         out,
-        "  components: at most {:.1} mm outside the skin ({} in frame {}; {} vertex-frames beyond {} mm)",
-        o.max,
-        if o.component.is_empty() {
-            "none"
-        } else {
-            &o.component
-        },
-        o.frame,
-        o.vertices_beyond_limit,
-        crate::model::containment::LIMIT_MM
+        "  components outside the skin: {} in frame {} (vertices counted over the stride's frames)",
+        worst.describe(),
+        o.frame
     )?;
     Ok(())
 }

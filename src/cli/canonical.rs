@@ -80,7 +80,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let bytes = crate::glb::write(&model)?;
     paths::write_atomic(&target, &bytes)?;
-    let info = model.info();
+    let info = model.info_with_containment();
     if a.json {
         serde_json::to_writer_pretty(&mut *out, &info)?;
         writeln!(out)?;
@@ -100,7 +100,7 @@ fn build(a: &BuildArgs, out: &mut dyn Write) -> anyhow::Result<()> {
 
 fn info(a: &InfoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let model = paths::canonical_model(a.model.as_deref()).load_model()?;
-    let info = model.info();
+    let info = model.info_with_containment();
     if a.json {
         serde_json::to_writer_pretty(&mut *out, &info)?;
         writeln!(out)?;
@@ -128,5 +128,8 @@ pub fn print_info(i: &CanonicalInfo, out: &mut dyn Write) -> anyhow::Result<()> 
     writeln!(out, "  withers height    {:>7.3} m", i.withers_height_m)?;
     writeln!(out, "  body length       {:>7.3} m", i.body_length_m)?;
     writeln!(out, "  skin volume       {:>7.3} m3", i.skin_volume_m3)?;
+    if let Some(o) = &i.components_outside {
+        writeln!(out, "  components out    {}", o.describe())?;
+    }
     Ok(())
 }

@@ -19,6 +19,22 @@ pub struct ComponentsOutside {
     pub vertices_beyond_limit: usize,
 }
 
+impl ComponentsOutside {
+    /// One line for a person: `at most 16.8 mm (bone r_fore_p3; 10 vertices beyond 5 mm)`.
+    pub fn describe(&self) -> String {
+        format!(
+            "at most {:.1} mm ({}; {} vertices beyond {LIMIT_MM} mm)",
+            self.max_mm,
+            if self.component.is_empty() {
+                "none"
+            } else {
+                &self.component
+            },
+            self.vertices_beyond_limit
+        )
+    }
+}
+
 /// A component vertex this far outside the skin shows through it, millimetres.
 pub const LIMIT_MM: f64 = 5.0;
 

@@ -190,6 +190,10 @@ pub struct CanonicalInfo {
     pub body_length_m: f64,
     /// Closed volume of the skin, cubic metres.
     pub skin_volume_m3: f64,
+    /// How far the components reach outside the skin (measured on request: it takes a
+    /// third of a second; [`Canonical::info_with_containment`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub components_outside: Option<containment::ComponentsOutside>,
 }
 
 impl Canonical {
@@ -292,6 +296,15 @@ impl Canonical {
             withers_height_m: self.withers_height(),
             body_length_m: self.body_length(),
             skin_volume_m3: self.skin.mesh.volume(),
+            components_outside: None,
+        }
+    }
+
+    /// [`Canonical::info`] with the components measured against the skin.
+    pub fn info_with_containment(&self) -> CanonicalInfo {
+        CanonicalInfo {
+            components_outside: Some(containment::components_outside(self)),
+            ..self.info()
         }
     }
 
