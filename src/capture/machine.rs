@@ -22,6 +22,9 @@ use glam::DVec3;
 use std::sync::Arc;
 use std::time::Duration;
 
+/// The longest typed entry: a point with its unit, or a measurement, fits many times over.
+const INPUT_MAX: usize = 120;
+
 /// What kind of source feeds the session: it decides which keys work and whether a
 /// resumed base is confirmed by a touch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -101,7 +104,8 @@ pub struct Capture {
     offsets: Vec<DVec3>,
     /// A resumed base waiting for the touch of this taken marker.
     confirm: Option<usize>,
-    writing: bool,
+    /// The session as it was when the outputs being written were asked for.
+    writing: Option<Session>,
     help: bool,
     quitting: bool,
     quit: bool,
@@ -142,7 +146,7 @@ impl Capture {
             last_distance_mm: None,
             offsets: Vec::new(),
             confirm: None,
-            writing: false,
+            writing: None,
             help: false,
             quitting: false,
             quit: false,
@@ -178,7 +182,9 @@ impl Capture {
             c.say(format!("resumed: {taken} taken"), false);
         }
         if let Some((text, warning)) = note {
-            c.say(text, warning);
+            // Before the resume's prompt, not instead of it.
+            let prompt = std::mem::take(&mut c.status);
+            c.say(format!("{text} · {prompt}"), warning);
         }
         c.aim(&mut out);
         c.submit(&mut out, None);
@@ -234,7 +240,7 @@ impl Capture {
             Event::Key(k) => self.key(k, journal, &mut out)?,
             Event::Source(e) => self.source_event(e, journal, &mut out)?,
             Event::Morphed(o) => self.morphed(*o, &mut out),
-            Event::Written(r) => self.written(r, journal)?,
+            Event::Written(r) => self.written(r, journal, &mut out)?,
         }
         Ok(out)
     }
@@ -292,7 +298,13 @@ impl Capture {
         }
         let Some(action) = action else {
             match k {
-                Key::Char(c) if self.kind.typing() => self.input.push(c),
+                Key::Char(c) if self.kind.typing() => {
+                    if self.input.chars().count() < INPUT_MAX {
+                        self.input.push(c);
+                    } else {
+                        self.say(format!("at most {INPUT_MAX} characters"), true);
+                    }
+                }
                 Key::Backspace if !self.input.is_empty() => {
                     self.input.pop();
                 }
@@ -519,20 +531,24 @@ impl Capture {
         Some(crate::morph::fit::fit(&src, &dst, true)?.scale)
     }
 
+    /// `fraction` of the animal's body length at the size captured, millimetres, at least
+    /// `floor`; `fallback` before three markers give the size.
+    fn body_fraction_mm(&self, fraction: f64, floor: f64, fallback: f64) -> f64 {
+        let bl = self.canonical.body_length();
+        self.mm_per_canonical_m()
+            .map_or(fallback, |k| (fraction * bl * k).max(floor))
+    }
+
     /// Above this a re-touched marker's disagreement warns: 0.5 % of the animal's body
     /// length at the size captured, at least 0.5 mm (about a careful touch).
     pub fn rebase_limit_mm(&self) -> f64 {
-        let bl = self.canonical.body_length();
-        self.mm_per_canonical_m()
-            .map_or(2.0, |k| (0.005 * bl * k).max(0.5))
+        self.body_fraction_mm(0.005, 0.5, 2.0)
     }
 
     /// A resumed base is confirmed when the touched marker is within 1 % of body length of
     /// where it was taken (at least 1 mm).
     fn confirm_limit_mm(&self) -> f64 {
-        let bl = self.canonical.body_length();
-        self.mm_per_canonical_m()
-            .map_or(5.0, |k| (0.01 * bl * k).max(1.0))
+        self.body_fraction_mm(0.01, 1.0, 5.0)
     }
 
     fn rebase_key(
@@ -930,10 +946,11 @@ impl Capture {
 
     /// Asks the worker for the outputs of the session as it is now.
     fn finish(&mut self, out: &mut Vec<Command>) {
-        if self.writing {
+        if self.writing.is_some() {
+            // Written when they are in: if the session changed meanwhile, again then.
             return;
         }
-        self.writing = true;
+        self.writing = Some(self.session.clone());
         // A warning (the last point's CHECK) stays: the end banner says it is writing.
         if !self.warning {
             self.say("writing the model, report and renders…".into(), false);
@@ -994,7 +1011,7 @@ impl Capture {
             match files {
                 Ok(files) => out.push(Command::Write(Box::new(files))),
                 Err(why) => {
-                    self.writing = false;
+                    self.writing = None;
                     self.say(format!("cannot write the outputs: {why}"), true);
                 }
             }
@@ -1005,10 +1022,24 @@ impl Capture {
         &mut self,
         r: Result<(), String>,
         journal: &mut dyn Record,
+        out: &mut Vec<Command>,
     ) -> Result<(), JournalError> {
-        self.writing = false;
+        let asked = self.writing.take();
         match r {
             Ok(()) => {
+                let s = &self.session;
+                let same = asked.is_some_and(|a| {
+                    a.points == s.points && a.values == s.values && a.skipped == s.skipped
+                });
+                if !same {
+                    // A point changed while they were written: they are stale already.
+                    self.say(
+                        "the session changed while the outputs were written: writing again".into(),
+                        false,
+                    );
+                    self.finish(out);
+                    return Ok(());
+                }
                 if !self.session.finished {
                     self.record(Entry::Finish, journal)?;
                 }
@@ -1810,6 +1841,41 @@ mod tests {
         // Resumed, a finished session with an arm asks for its touch too.
         let r = Bench::from(reread(&b.journal), SourceKind::Arm, b.journal.clone());
         assert!(r.c.status().contains("RESUMED"), "{}", r.c.status());
+    }
+
+    #[test]
+    fn outputs_written_for_an_older_session_are_not_taken_as_finished() {
+        let mut b = Bench::new(SourceKind::Arm, Mode::Markers);
+        while !b.c.session().complete() {
+            b.take(1);
+        }
+        // The outputs are on their way; meanwhile a point is retaken, 1 mm over.
+        b.key(Key::Backspace);
+        b.touch(DVec3::new(1.0, 0.0, 0.0));
+        let n = b.commands.len();
+        b.send(Event::Written(Ok(())));
+        assert!(!b.c.session().finished, "those files hold the old point");
+        assert!(!b.journal.iter().any(|e| matches!(e, Entry::Finish)));
+        assert!(
+            b.commands[n..].iter().any(|c| matches!(
+                c,
+                Command::Morph(Job {
+                    outputs: Some(_),
+                    ..
+                })
+            )),
+            "asked again for the session as it is"
+        );
+        b.send(Event::Written(Ok(())));
+        assert!(b.c.session().finished);
+    }
+
+    #[test]
+    fn typed_input_is_bounded() {
+        let mut b = Bench::new(SourceKind::Typed, Mode::Markers);
+        b.keys(&"1".repeat(500));
+        assert_eq!(b.c.view().source.input.map(|s| s.len()), Some(INPUT_MAX));
+        assert!(b.c.view().status_is_warning);
     }
 
     #[test]

@@ -123,46 +123,48 @@ impl Worker {
         let (outbox, results) = channel::<Outcome>();
         let handle = std::thread::spawn(move || {
             let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical));
-            while let Ok(mut job) = inbox.recv() {
-                // Only the newest points matter; a request for the outputs is carried on
-                // to the newest job, which then makes them from the newer points.
+            while let Ok(first) = inbox.recv() {
+                // Only the newest points matter, but every request for the outputs is run
+                // (it carries the session it is to be written for).
+                let mut queue = vec![first];
                 loop {
                     match inbox.try_recv() {
-                        Ok(mut newer) => {
-                            if newer.outputs.is_none() {
-                                newer.outputs = job.outputs.take();
-                            }
-                            job = newer;
-                        }
+                        Ok(job) => queue.push(job),
                         Err(TryRecvError::Empty) => break,
                         Err(TryRecvError::Disconnected) => return,
                     }
                 }
-                let t = Instant::now();
-                let result = match &rbf {
-                    Ok(rbf) => morph_input(&canonical, rbf, &job.input, "capture", 0.0)
-                        .map(Box::new)
-                        .map_err(|e| NoFit::of(&e)),
-                    Err(e) => Err(NoFit::Failed(format!(
-                        "cannot build the skin interpolants: {e}"
-                    ))),
-                };
-                let outputs = job.outputs.as_ref().map(|session| match (&rbf, &result) {
-                    (Ok(rbf), Ok(run)) => {
-                        session_outputs(&canonical, rbf, session, run, "canter capture")
-                            .map_err(|e| format!("{e:#}"))
+                let last = queue.len() - 1;
+                for (k, job) in queue.into_iter().enumerate() {
+                    if job.outputs.is_none() && k != last {
+                        continue;
                     }
-                    (_, Err(why)) => Err(why.advice()),
-                    (Err(e), _) => Err(format!("cannot build the skin interpolants: {e}")),
-                });
-                let out = Outcome {
-                    generation: job.generation,
-                    result,
-                    outputs,
-                    ms: t.elapsed().as_secs_f64() * 1e3,
-                };
-                if outbox.send(out).is_err() {
-                    return;
+                    let t = Instant::now();
+                    let result = match &rbf {
+                        Ok(rbf) => morph_input(&canonical, rbf, &job.input, "capture", 0.0)
+                            .map(Box::new)
+                            .map_err(|e| NoFit::of(&e)),
+                        Err(e) => Err(NoFit::Failed(format!(
+                            "cannot build the skin interpolants: {e}"
+                        ))),
+                    };
+                    let outputs = job.outputs.as_ref().map(|session| match (&rbf, &result) {
+                        (Ok(rbf), Ok(run)) => {
+                            session_outputs(&canonical, rbf, session, run, "canter capture")
+                                .map_err(|e| format!("{e:#}"))
+                        }
+                        (_, Err(why)) => Err(why.advice()),
+                        (Err(e), _) => Err(format!("cannot build the skin interpolants: {e}")),
+                    });
+                    let out = Outcome {
+                        generation: job.generation,
+                        result,
+                        outputs,
+                        ms: t.elapsed().as_secs_f64() * 1e3,
+                    };
+                    if outbox.send(out).is_err() {
+                        return;
+                    }
                 }
             }
         });

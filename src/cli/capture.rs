@@ -232,6 +232,13 @@ pub fn run(a: &CaptureArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let mut terminal = ratatui::try_init().context("cannot open the terminal")?;
     let result = shell.event_loop(&mut capture, &mut terminal);
     ratatui::restore();
+    // Outputs being written are finished, not cut off by the exit.
+    if let Some(rx) = shell.writing.take() {
+        writeln!(out, "finishing the outputs being written…")?;
+        if let Ok(r) = rx.recv() {
+            shell.handle(&mut capture, Event::Written(r))?;
+        }
+    }
     drop(shell.source.take());
     drop(scratch);
     result?;
