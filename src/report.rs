@@ -683,7 +683,9 @@ pub struct MorphReport {
     /// Whether the morphed skin is whole: torn edges and new folds against the canonical's.
     #[serde(default)]
     pub skin_quality: crate::morph::skin_quality::SkinQuality,
-    /// How far the morphed components reach outside the morphed skin.
+    /// How far the morphed components reach outside the morphed skin; measured for the
+    /// files a morph writes ([`MorphReport::measure_components`]), not for the capture
+    /// screen's background morphs, where its third of a second would slow every capture.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub components_outside: Option<crate::model::containment::ComponentsOutside>,
     /// For tape input: how many morphs the fit to the sheet ran
@@ -698,6 +700,14 @@ pub struct MorphReport {
 }
 
 impl MorphReport {
+    /// Measures the components of `model` (the morph reported on) against its skin into
+    /// `components_outside`, its time added to the report's.
+    pub fn measure_components(&mut self, model: &crate::model::Canonical) {
+        let t = std::time::Instant::now();
+        self.components_outside = Some(crate::model::containment::components_outside(model));
+        self.timings_ms.report += t.elapsed().as_secs_f64() * 1e3;
+    }
+
     /// The residual statistics over the measured markers (all, when none is measured).
     pub fn summarise(&mut self) {
         let measured: Vec<f64> = self
@@ -1034,7 +1044,6 @@ pub fn morph_input(
             (markers(&m, &[]), rows)
         }
     };
-    let outside = crate::model::containment::components_outside(&m.model);
     timings.report = ms(t);
     let o = rbf.options;
     let mut report = MorphReport {
@@ -1060,7 +1069,7 @@ pub fn morph_input(
         truth: None,
         posture: posture_of(&m, canonical),
         skin_quality: mended.quality,
-        components_outside: Some(outside),
+        components_outside: None,
         sheet_fit_steps: steps,
         weight: weight_of(&m, tape.as_ref().map(|(v, _)| v.as_slice())),
     };

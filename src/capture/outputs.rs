@@ -65,6 +65,7 @@ pub fn session_outputs(
     files.push(("morphed.glb".into(), crate::glb::write(&run.morph.model)?));
     files.push(("rest.glb".into(), crate::glb::write(&rest)?));
     let mut report = run.report.clone();
+    report.measure_components(&run.morph.model);
     let t = &report.timings_ms;
     report.timings_ms.total = t.components + t.skin + t.report;
     files.push((

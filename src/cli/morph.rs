@@ -192,6 +192,7 @@ pub fn run_morph(a: &MorphArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         morph: m,
         mut report,
     } = morph_and_report(a, &canonical, &rbf, setup)?;
+    report.measure_components(&m.model);
     if let Some(t) = &a.truth {
         report.truth = report::compare_to_truth(&m.model, &paths::load_model(t)?, &canonical);
     }

@@ -233,11 +233,10 @@ pub fn walk(
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
             // How far the components reach through the posed skin (bones and tissue
             // near the skin at rest, every muscle as reshaped for the pose).
-            let posed = crate::anim::baked(model, &world, Vec::new());
-            let meshes: Vec<crate::geometry::TriMesh> = posed
-                .bone_meshes_world()
+            let meshes: Vec<crate::geometry::TriMesh> = model
+                .bone_meshes_at(&world)
                 .into_iter()
-                .chain(posed.tissue_meshes_world())
+                .chain(model.tissue_meshes_at(&world))
                 .collect();
             let picked: Vec<Vec<DVec3>> = meshes
                 .iter()

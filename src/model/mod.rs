@@ -310,12 +310,18 @@ impl Canonical {
 
     /// Bone meshes in world coordinates (rest pose), one per bone.
     pub fn bone_meshes_world(&self) -> Vec<TriMesh> {
+        self.bone_meshes_at(&self.rest_transforms())
+    }
+
+    /// Bone meshes with the segments at `world` (one transform per segment).
+    pub fn bone_meshes_at(&self, world: &[DAffine3]) -> Vec<TriMesh> {
         self.bones
             .iter()
             .map(|b| {
-                b.mesh.transformed(&glam::DMat4::from(
-                    self.segments[b.segment].world_from_segment,
-                ))
+                let w = world
+                    .get(b.segment)
+                    .unwrap_or(&self.segments[b.segment].world_from_segment);
+                b.mesh.transformed(&glam::DMat4::from(*w))
             })
             .collect()
     }
@@ -378,7 +384,16 @@ impl Canonical {
 
     /// Tissue ellipsoid meshes in world coordinates, rest pose.
     pub fn tissue_meshes_world(&self) -> Vec<TriMesh> {
-        let w = |t: &Tissue| self.segments[t.segment].world_from_segment;
+        self.tissue_meshes_at(&self.rest_transforms())
+    }
+
+    /// Tissue ellipsoid meshes with the segments at `world` (one transform per segment).
+    pub fn tissue_meshes_at(&self, world: &[DAffine3]) -> Vec<TriMesh> {
+        let w = |t: &Tissue| {
+            *world
+                .get(t.segment)
+                .unwrap_or(&self.segments[t.segment].world_from_segment)
+        };
         self.tissues.iter().map(|t| t.mesh(&w(t), 24, 12)).collect()
     }
 }
