@@ -3,18 +3,26 @@
 //! Layout: a node `canter:<name>` holds the node `skin` (mesh `skin` in world coordinates,
 //! with custom vertex attributes `_ZONE` and `_FEATURE`), the segment hierarchy as nodes
 //! `segment:<name>` (joint at the node origin, the bone mesh in the node's frame, tissue
-//! ellipsoids as child nodes `tissue:<name>` scaling a unit sphere), a node `muscles` with
-//! one node `muscle:<name>` per muscle (rest surface, world coordinates) and a node
+//! ellipsoids as child nodes `tissue:<name>` scaling a unit sphere, and one node
+//! `muscle:<name>` per muscle on its origin's segment, mesh in that frame) and a node
 //! `markers` with one node `marker:<id>` per marker at its position. The model's structure
 //! (segments, muscles, tissue, anchors of feature and marker vertices, zones) is stored in
 //! the root `extras` under `canter`, so [`read`] restores the model exactly as it was
 //! written (geometry at f32 precision).
+//!
+//! With an animation ([`Clip`]) the skin is skinned to the segment nodes (a glTF skin whose
+//! joints are the segments; the `skin` node then sits at the scene's root, as skinned meshes
+//! must) and each frame is a sparse morph target holding what the blend misses; a muscle
+//! that spans a joint has such targets for how it leaves its origin's segment. Targets are
+//! quantized (KHR_mesh_quantization).
 
 use crate::geometry::TriMesh;
+use crate::geometry::skinning::{Binding, Residual};
 use crate::model::{Bone, Canonical, Feature, Marker, Muscle, Segment, SkinMesh, Tissue, Zone};
 use glam::{DVec3, Vec3};
 use gltf::json;
 use gltf::json::validation::{Checked, USize64};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -92,6 +100,131 @@ struct Version {
 struct Writer {
     root: json::Root,
     bin: Vec<u8>,
+    /// Whether an accessor needs KHR_mesh_quantization.
+    quantized: bool,
+}
+
+/// A residual morph target leaves out vertices that the skinning places within this
+/// distance, metres: invisible at a horse's scale, and what keeps a walk's file small.
+pub const POSITION_TOLERANCE: f64 = 2e-3;
+
+/// ...and whose normal the skinning turns to within this (length of the difference of unit
+/// normals, about 8.6°).
+pub const NORMAL_TOLERANCE: f64 = 0.15;
+
+/// The vertices whose displacement in `d` exceeds `tolerance`, increasing; at least the
+/// largest one (a sparse accessor has one entry or more, and the gltf crate wants every
+/// accessor to have data).
+fn over(d: &[DVec3], tolerance: f64) -> Vec<u32> {
+    let kept: Vec<u32> = (0..d.len() as u32)
+        .filter(|&v| d[v as usize].length() > tolerance)
+        .collect();
+    if !kept.is_empty() || d.is_empty() {
+        return kept;
+    }
+    let largest = (0..d.len())
+        .max_by(|&a, &b| d[a].length_squared().total_cmp(&d[b].length_squared()))
+        .unwrap_or(0);
+    vec![largest as u32]
+}
+
+/// Muscle `mi`'s rest `mesh` (world) in segment `carrier`'s frame, and per target of
+/// `clip` the position and normal displacements of its posed mesh in that segment's posed
+/// frame (`globals`).
+fn muscle_on(
+    mesh: &TriMesh,
+    mi: usize,
+    carrier: usize,
+    rest_world: &[glam::DAffine3],
+    globals: &[Vec<glam::DAffine3>],
+    clip: Option<&Clip>,
+) -> (TriMesh, Vec<Residual>) {
+    let to_local = rest_world
+        .get(carrier)
+        .copied()
+        .unwrap_or_default()
+        .inverse();
+    let local = TriMesh::new(
+        mesh.positions
+            .iter()
+            .map(|p| to_local.transform_point3(*p))
+            .collect(),
+        mesh.triangles.clone(),
+    );
+    let local_normals = local.vertex_normals();
+    let residuals = clip
+        .map(|c| {
+            c.muscles
+                .iter()
+                .zip(globals)
+                .filter_map(|(frame, g)| {
+                    let posed = frame.get(mi)?;
+                    let back = g.get(carrier)?.inverse();
+                    let posed = TriMesh::new(
+                        posed.iter().map(|p| back.transform_point3(*p)).collect(),
+                        mesh.triangles.clone(),
+                    );
+                    let dp = posed
+                        .positions
+                        .iter()
+                        .zip(&local.positions)
+                        .map(|(a, b)| *a - *b)
+                        .collect();
+                    let dn = posed
+                        .vertex_normals()
+                        .iter()
+                        .zip(&local_normals)
+                        .map(|(a, b)| *a - *b)
+                        .collect();
+                    Some(Residual {
+                        positions: dp,
+                        normals: dn,
+                    })
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    (local, residuals)
+}
+
+/// `binding` with its weights as the file stores them.
+fn as_stored(binding: &Binding) -> Binding {
+    let (joints, weights) = binding
+        .joints
+        .iter()
+        .zip(&binding.weights)
+        .map(|(j, w)| {
+            let (j, b) = weight_bytes(j, w);
+            (j, b.map(|x| x as f32 / 255.0))
+        })
+        .unzip();
+    Binding { joints, weights }
+}
+
+/// One vertex's joints and weights as glTF stores them: weights as bytes summing to 255
+/// exactly (the largest takes the rounding), unused slots (weight 0) on joint 0.
+fn weight_bytes(joints: &[u16; 4], weights: &[f32; 4]) -> ([u16; 4], [u8; 4]) {
+    let total: f32 = weights.iter().map(|w| w.max(0.0)).sum();
+    let mut b = [0u8; 4];
+    for k in 0..4 {
+        b[k] = if total > 0.0 {
+            (weights[k].max(0.0) / total * 255.0).round() as u8
+        } else {
+            0
+        };
+    }
+    let big = (0..4)
+        .max_by(|&a, &c| weights[a].total_cmp(&weights[c]))
+        .unwrap_or(0);
+    let rest: u32 = (0..4).filter(|&k| k != big).map(|k| b[k] as u32).sum();
+    b[big] = 255u32.saturating_sub(rest).min(255) as u8;
+    let mut j = *joints;
+    for k in 0..4 {
+        if b[k] == 0 {
+            j[k] = 0;
+        }
+    }
+    (j, b)
 }
 
 fn v32(v: DVec3) -> [f32; 3] {
@@ -231,6 +364,240 @@ impl Writer {
         })
     }
 
+    /// A sparse accessor of `count` elements, zero but for `indices` (increasing), whose
+    /// values are `values` (already encoded as `component`).
+    #[allow(clippy::too_many_arguments)]
+    fn sparse(
+        &mut self,
+        count: usize,
+        component: json::accessor::ComponentType,
+        type_: json::accessor::Type,
+        normalized: bool,
+        indices: &[u32],
+        values: &[u8],
+        bounds: Option<(serde_json::Value, serde_json::Value)>,
+    ) -> json::Index<json::Accessor> {
+        use json::accessor::{ComponentType, sparse};
+        let sparse = (!indices.is_empty()).then(|| {
+            let index_bytes: Vec<u8> = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+            let iv = self.view(&index_bytes, None);
+            let vv = self.view(values, None);
+            sparse::Sparse {
+                count: USize64(indices.len() as u64),
+                indices: sparse::Indices {
+                    buffer_view: iv,
+                    byte_offset: USize64(0),
+                    component_type: Checked::Valid(json::accessor::IndexComponentType(
+                        ComponentType::U32,
+                    )),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                values: sparse::Values {
+                    buffer_view: vv,
+                    byte_offset: USize64(0),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                extensions: None,
+                extras: Default::default(),
+            }
+        });
+        let (min, max) = bounds.unzip();
+        self.root.push(json::Accessor {
+            buffer_view: None,
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
+            type_: Checked::Valid(type_),
+            min,
+            max,
+            normalized,
+            sparse,
+            name: None,
+            extensions: None,
+            extras: Default::default(),
+        })
+    }
+
+    /// One morph target from residual displacements: the vertices whose position moves by
+    /// more than [`POSITION_TOLERANCE`] or whose normal turns by more than
+    /// [`NORMAL_TOLERANCE`], positions as normalised shorts (30 µm steps within ±1 m; floats
+    /// beyond) and normals as normalised bytes (KHR_mesh_quantization), stored sparse.
+    fn residual_target(&mut self, dp: &[DVec3], dn: &[DVec3]) -> json::mesh::MorphTarget {
+        use json::accessor::{ComponentType, Type};
+        let count = dp.len();
+        let kept = over(dp, POSITION_TOLERANCE);
+        let reach = kept
+            .iter()
+            .map(|&v| dp[v as usize].abs().max_element())
+            .fold(0.0, f64::max);
+        let positions = if reach < 1.0 {
+            let q: Vec<[i16; 3]> = kept
+                .iter()
+                .map(|&v| {
+                    dp[v as usize]
+                        .to_array()
+                        .map(|x| (x * 32767.0).round() as i16)
+                })
+                .collect();
+            let mut lo = [0i16; 3];
+            let mut hi = [0i16; 3];
+            for p in &q {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            if kept.len() == count {
+                lo = q
+                    .iter()
+                    .fold([i16::MAX; 3], |a, p| [0, 1, 2].map(|k| a[k].min(p[k])));
+                hi = q
+                    .iter()
+                    .fold([i16::MIN; 3], |a, p| [0, 1, 2].map(|k| a[k].max(p[k])));
+            }
+            self.quantized = true;
+            let bytes: Vec<u8> = q.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+            self.sparse(
+                count,
+                ComponentType::I16,
+                Type::Vec3,
+                true,
+                &kept,
+                &bytes,
+                Some((serde_json::json!(lo), serde_json::json!(hi))),
+            )
+        } else {
+            let f: Vec<[f32; 3]> = kept.iter().map(|&v| v32(dp[v as usize])).collect();
+            let mut lo = [0f32; 3];
+            let mut hi = [0f32; 3];
+            for p in &f {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            let bytes: Vec<u8> = f.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+            self.sparse(
+                count,
+                ComponentType::F32,
+                Type::Vec3,
+                false,
+                &kept,
+                &bytes,
+                Some((serde_json::json!(lo), serde_json::json!(hi))),
+            )
+        };
+        let turned = over(dn, NORMAL_TOLERANCE);
+        let bytes: Vec<u8> = turned
+            .iter()
+            .flat_map(|&v| {
+                dn[v as usize]
+                    .to_array()
+                    .map(|x| (x.clamp(-1.0, 1.0) * 127.0).round() as i8 as u8)
+            })
+            .collect();
+        if !turned.is_empty() {
+            self.quantized = true;
+        }
+        let normals = self.sparse(
+            count,
+            ComponentType::I8,
+            Type::Vec3,
+            true,
+            &turned,
+            &bytes,
+            None,
+        );
+        json::mesh::MorphTarget {
+            positions: Some(positions),
+            normals: Some(normals),
+            tangents: None,
+        }
+    }
+
+    /// Unit normals as normalised bytes, 4 bytes a vertex (KHR_mesh_quantization).
+    fn normals_i8(&mut self, n: &[DVec3]) -> json::Index<json::Accessor> {
+        use json::accessor::{ComponentType, Type};
+        let bytes: Vec<u8> = n
+            .iter()
+            .flat_map(|v| {
+                let [x, y, z] = v
+                    .to_array()
+                    .map(|c| (c.clamp(-1.0, 1.0) * 127.0).round() as i8 as u8);
+                [x, y, z, 0]
+            })
+            .collect();
+        self.quantized = true;
+        let view = self.view(&bytes, Some(json::buffer::Target::ArrayBuffer));
+        if let Some(v) = self.root.buffer_views.get_mut(view.value()) {
+            v.byte_stride = Some(json::buffer::Stride(4));
+        }
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64(n.len() as u64),
+            component_type: Checked::Valid(json::accessor::GenericComponentType(ComponentType::I8)),
+            type_: Checked::Valid(Type::Vec3),
+            min: None,
+            max: None,
+            normalized: true,
+            sparse: None,
+            name: None,
+            extensions: None,
+            extras: Default::default(),
+        })
+    }
+
+    /// `JOINTS_0` (unsigned bytes, or shorts past 256 segments) and `WEIGHTS_0` (normalised
+    /// unsigned bytes summing to 255) of `binding`.
+    fn joints_weights(
+        &mut self,
+        binding: &Binding,
+    ) -> (json::Index<json::Accessor>, json::Index<json::Accessor>) {
+        use json::accessor::{ComponentType, Type};
+        let wide = binding.joints.iter().flatten().any(|&j| j > u8::MAX as u16);
+        let mut jb = Vec::with_capacity(binding.joints.len() * if wide { 8 } else { 4 });
+        let mut wb = Vec::with_capacity(binding.weights.len() * 4);
+        for (j, w) in binding.joints.iter().zip(&binding.weights) {
+            let (j, w) = weight_bytes(j, w);
+            for x in j {
+                if wide {
+                    jb.extend_from_slice(&x.to_le_bytes());
+                } else {
+                    jb.push(x as u8);
+                }
+            }
+            wb.extend_from_slice(&w);
+        }
+        let n = binding.joints.len();
+        let joints = self.accessor_in(
+            &jb,
+            n,
+            if wide {
+                ComponentType::U16
+            } else {
+                ComponentType::U8
+            },
+            Type::Vec4,
+            Some(json::buffer::Target::ArrayBuffer),
+            None,
+        );
+        let weights = self.accessor_in(
+            &wb,
+            n,
+            ComponentType::U8,
+            Type::Vec4,
+            Some(json::buffer::Target::ArrayBuffer),
+            None,
+        );
+        if let Some(a) = self.root.accessors.get_mut(weights.value()) {
+            a.normalized = true;
+        }
+        (joints, weights)
+    }
+
     fn mesh(
         &mut self,
         name: &str,
@@ -238,40 +605,27 @@ impl Writer {
         material: json::Index<json::Material>,
         extra: Vec<(&str, json::Index<json::Accessor>)>,
     ) -> json::Index<json::Mesh> {
-        self.mesh_with_targets(name, mesh, material, extra, &[])
+        self.mesh_with_targets(name, mesh, material, extra, None, &[])
     }
 
-    /// A mesh with one morph target per entry of `targets` (posed positions of the same
-    /// vertices): position and normal displacements from the rest mesh.
+    /// A mesh with one morph target per entry of `residuals` (position and normal
+    /// displacements from the rest mesh, before any skinning), and `skinned` joints and
+    /// weights if given. Targets that move nothing are still written (they keep the frame
+    /// numbering), as accessors of zeros.
     fn mesh_with_targets(
         &mut self,
         name: &str,
         mesh: &TriMesh,
         material: json::Index<json::Material>,
         extra: Vec<(&str, json::Index<json::Accessor>)>,
-        targets: &[Vec<DVec3>],
+        skinned: Option<&Binding>,
+        residuals: &[Residual],
     ) -> json::Index<json::Mesh> {
         let rest_normals = mesh.vertex_normals();
-        let mut morph = Vec::with_capacity(targets.len());
-        for posed in targets {
-            let moved = TriMesh::new(posed.clone(), mesh.triangles.clone());
-            let dp: Vec<[f32; 3]> = posed
-                .iter()
-                .zip(&mesh.positions)
-                .map(|(p, r)| v32(*p - *r))
-                .collect();
-            let dn: Vec<[f32; 3]> = moved
-                .vertex_normals()
-                .iter()
-                .zip(&rest_normals)
-                .map(|(n, r)| v32(*n - *r))
-                .collect();
-            morph.push(json::mesh::MorphTarget {
-                positions: Some(self.vec3s(&dp, true)),
-                normals: Some(self.vec3s(&dn, false)),
-                tangents: None,
-            });
-        }
+        let morph: Vec<json::mesh::MorphTarget> = residuals
+            .iter()
+            .map(|r| self.residual_target(&r.positions, &r.normals))
+            .collect();
         let weights = (!morph.is_empty()).then(|| vec![0.0; morph.len()]);
         // Target names by the convention Blender and three.js read (mesh extras).
         let names = if morph.is_empty() {
@@ -288,10 +642,17 @@ impl Writer {
             Checked::Valid(json::mesh::Semantic::Positions),
             self.vec3s(&pos, true),
         );
-        attributes.insert(
-            Checked::Valid(json::mesh::Semantic::Normals),
-            self.vec3s(&nrm, false),
-        );
+        let normals = if skinned.is_some() {
+            self.normals_i8(&rest_normals)
+        } else {
+            self.vec3s(&nrm, false)
+        };
+        attributes.insert(Checked::Valid(json::mesh::Semantic::Normals), normals);
+        if let Some(b) = skinned {
+            let (j, w) = self.joints_weights(b);
+            attributes.insert(Checked::Valid(json::mesh::Semantic::Joints(0)), j);
+            attributes.insert(Checked::Valid(json::mesh::Semantic::Weights(0)), w);
+        }
         for (k, a) in extra {
             attributes.insert(
                 Checked::Valid(json::mesh::Semantic::Extras(
@@ -358,6 +719,42 @@ pub struct Clip {
     pub muscles: Vec<Vec<Vec<DVec3>>>,
     /// Per key: each marker's position in the top node's frame.
     pub markers: Vec<Vec<DVec3>>,
+    /// How the skin follows the segments in the file (glTF skinning); each target stores
+    /// what this blend misses. Empty: the skin rides the root segment.
+    pub skin_binding: Binding,
+}
+
+impl Clip {
+    /// Per target: every segment's transform in the top node's frame, at the first key
+    /// that shows the target (the model's rest where no key does).
+    pub fn target_globals(&self, model: &Canonical) -> Vec<Vec<glam::DAffine3>> {
+        (0..self.skin.len())
+            .map(|t| {
+                let key = self.target_of_key.iter().position(|&x| x == t);
+                match key.and_then(|k| self.segments.get(k)) {
+                    Some(rel) if rel.len() == model.segments.len() => {
+                        let mut g: Vec<glam::DAffine3> = Vec::with_capacity(rel.len());
+                        for (s, r) in model.segments.iter().zip(rel) {
+                            let parent = s.parent.and_then(|p| g.get(p)).copied();
+                            g.push(parent.map_or(*r, |p| p * *r));
+                        }
+                        g
+                    }
+                    _ => model.rest_transforms(),
+                }
+            })
+            .collect()
+    }
+
+    /// Each segment's rest-to-pose motion for every set of `globals` (from
+    /// [`Clip::target_globals`]).
+    pub fn motions(model: &Canonical, globals: &[Vec<glam::DAffine3>]) -> Vec<Vec<glam::DAffine3>> {
+        let rest = model.rest_transforms();
+        globals
+            .iter()
+            .map(|g| g.iter().zip(&rest).map(|(a, r)| *a * r.inverse()).collect())
+            .collect()
+    }
 }
 
 /// Encodes `model` as GLB bytes. Deterministic: the same model gives the same bytes.
@@ -374,6 +771,7 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     let mut w = Writer {
         root: json::Root::default(),
         bin: Vec::new(),
+        quantized: false,
     };
     w.root.asset.generator = Some(format!("canter {}", env!("CARGO_PKG_VERSION")));
     let skin_m = w.material("skin", [0.45, 0.27, 0.15, 1.0], 0.7);
@@ -381,15 +779,48 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     let muscle_m = w.material("muscle", [0.7, 0.2, 0.18, 1.0], 0.5);
     let tissue_m = w.material("tissue", [0.88, 0.74, 0.47, 1.0], 0.8);
 
-    // Skin.
+    // Per target of the clip: every segment in the top node's frame, and its motion from
+    // rest.
+    let rest_world = model.rest_transforms();
+    let globals = clip.map(|c| c.target_globals(model)).unwrap_or_default();
+    let motions = Clip::motions(model, &globals);
+
+    // Skin: with a clip it is skinned to the segments, and each frame's morph target
+    // holds what the blend misses.
     let zone: Vec<f32> = model.skin.zone.iter().map(|z| *z as f32).collect();
     let feature: Vec<f32> = model
         .feature_flags()
         .iter()
         .map(|f| if *f { 1.0 } else { 0.0 })
         .collect();
+    let root_segment = model.segments.iter().position(|s| s.parent.is_none());
+    // The residuals are taken against the weights as the file stores them (bytes).
+    let skin_binding = clip.map(|c| {
+        let n = model.skin.mesh.positions.len();
+        if c.skin_binding.joints.len() == n {
+            as_stored(&c.skin_binding)
+        } else {
+            Binding::rigid(root_segment.unwrap_or(0) as u16, n)
+        }
+    });
     // A model whose skin is not morphed yet has none: glTF has no empty meshes.
     let skin_mesh = (!model.skin.mesh.triangles.is_empty()).then(|| {
+        let rest = &model.skin.mesh.positions;
+        let rest_normals = model.skin.mesh.vertex_normals();
+        let residuals: Vec<Residual> = match (clip, &skin_binding) {
+            (Some(c), Some(b)) => c
+                .skin
+                .par_iter()
+                .zip(&motions)
+                .map(|(posed, m)| {
+                    let posed_normals =
+                        TriMesh::new(posed.clone(), model.skin.mesh.triangles.clone())
+                            .vertex_normals();
+                    b.residuals(rest, posed, &rest_normals, &posed_normals, m)
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
         let za = w.floats(&zone);
         let fa = w.floats(&feature);
         w.mesh_with_targets(
@@ -397,7 +828,8 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
             &model.skin.mesh,
             skin_m,
             vec![("_ZONE", za), ("_FEATURE", fa)],
-            clip.map_or(&[][..], |c| &c.skin[..]),
+            skin_binding.as_ref(),
+            &residuals,
         )
     });
     let skin_node = skin_mesh.map(|m| json::Node {
@@ -442,6 +874,9 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         children[t.segment].push(base_extra + extra_nodes.len() as u32);
         extra_nodes.push(n);
     }
+    // Each muscle rides the node of one of its attachments' segments (its mesh in that
+    // frame): the one that leaves the fewest vertices to its morph targets, which hold how
+    // a muscle spanning a joint leaves that segment in each frame.
     let mut muscle_nodes = Vec::new();
     for (mi, (m, mesh)) in model
         .muscles
@@ -449,24 +884,48 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         .zip(model.muscle_meshes_world())
         .enumerate()
     {
-        let targets: Vec<Vec<DVec3>> = clip
-            .map(|c| {
-                c.muscles
-                    .iter()
-                    .filter_map(|t| t.get(mi).cloned())
-                    .collect()
-            })
-            .unwrap_or_default();
+        let mut carriers: Vec<usize> = m.attachments.iter().map(|a| a.segment).collect();
+        carriers.dedup();
+        let mut best: Option<(usize, usize, TriMesh, Vec<Residual>)> = None;
+        for &carrier in &carriers {
+            let (local, residuals) = muscle_on(&mesh, mi, carrier, &rest_world, &globals, clip);
+            let left: usize = residuals
+                .iter()
+                .map(|r| {
+                    let moved = r
+                        .positions
+                        .iter()
+                        .filter(|d| d.length() > POSITION_TOLERANCE);
+                    let turned = r.normals.iter().filter(|d| d.length() > NORMAL_TOLERANCE);
+                    moved.count() + turned.count()
+                })
+                .sum();
+            if best.as_ref().is_none_or(|b| left < b.1) {
+                best = Some((carrier, left, local, residuals));
+            }
+        }
+        let Some((carrier, left, local, residuals)) = best else {
+            continue;
+        };
+        let moves = left > 0;
+        let residuals = if moves { residuals } else { Vec::new() };
         let mesh_i = w.mesh_with_targets(
             &format!("muscle:{}", m.name),
-            &mesh,
+            &local,
             muscle_m,
             vec![],
-            &targets,
+            None,
+            &residuals,
         );
         let mut n = node(format!("muscle:{}", m.name));
         n.mesh = Some(mesh_i);
-        muscle_nodes.push(base_extra + extra_nodes.len() as u32);
+        let at = base_extra + extra_nodes.len() as u32;
+        if moves {
+            muscle_nodes.push(at);
+        }
+        if let Some(c) = children.get_mut(carrier) {
+            c.push(at);
+        }
         extra_nodes.push(n);
     }
     let mut marker_nodes = Vec::new();
@@ -480,12 +939,7 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         extra_nodes.push(n);
         base_extra + extra_nodes.len() as u32 - 1
     });
-    let muscle_node_ids = muscle_nodes.clone();
     let marker_node_ids = marker_nodes.clone();
-    let mut muscles_group = node("muscles".into());
-    muscles_group.children = Some(muscle_nodes.into_iter().map(json::Index::new).collect());
-    let muscles_idx = base_extra + extra_nodes.len() as u32;
-    extra_nodes.push(muscles_group);
     let mut markers_group = node("markers".into());
     markers_group.children = Some(marker_nodes.into_iter().map(json::Index::new).collect());
     let markers_idx = base_extra + extra_nodes.len() as u32;
@@ -503,17 +957,54 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         .filter(|(_, s)| s.parent.is_none())
         .map(|(i, _)| first_segment_node + i as u32)
         .collect();
+    // A skinned skin sits at the scene's root with no transform of its own (its joints
+    // place it); otherwise it is the top node's child.
+    let skinned = skin_binding.is_some() && skin_idx.is_some();
     let mut top = node(format!("canter:{}", model.name));
-    let mut top_children: Vec<u32> = skin_idx.into_iter().collect();
+    let mut top_children: Vec<u32> = Vec::new();
+    if !skinned {
+        top_children.extend(skin_idx);
+    }
     top_children.extend(roots);
-    top_children.extend([muscles_idx, markers_idx]);
+    top_children.push(markers_idx);
     top.children = Some(top_children.into_iter().map(json::Index::new).collect());
     w.root.nodes.push(top);
     w.root.nodes.extend(nodes);
     w.root.nodes.extend(extra_nodes);
+    let mut scene_nodes = vec![json::Index::new(0)];
+    if skinned && let Some(i) = skin_idx {
+        let inverse_binds: Vec<u8> = rest_world
+            .iter()
+            .flat_map(|r| glam::DMat4::from(r.inverse()).to_cols_array())
+            .flat_map(|x| (x as f32).to_le_bytes())
+            .collect();
+        use json::accessor::{ComponentType, Type};
+        let ibm = w.accessor_in(
+            &inverse_binds,
+            rest_world.len(),
+            ComponentType::F32,
+            Type::Mat4,
+            None,
+            None,
+        );
+        let skin = w.root.push(json::Skin {
+            extensions: None,
+            extras: Default::default(),
+            inverse_bind_matrices: Some(ibm),
+            joints: (0..model.segments.len() as u32)
+                .map(|s| json::Index::new(first_segment_node + s))
+                .collect(),
+            name: Some("segments".into()),
+            skeleton: Some(json::Index::new(0)),
+        });
+        if let Some(n) = w.root.nodes.get_mut(i as usize) {
+            n.skin = Some(skin);
+        }
+        scene_nodes.push(json::Index::new(i));
+    }
     let scene = w.root.push(json::Scene {
         name: Some(model.name.clone()),
-        nodes: vec![json::Index::new(0)],
+        nodes: scene_nodes,
         extensions: None,
         extras: Default::default(),
     });
@@ -523,10 +1014,15 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
             top: 0,
             first_segment: first_segment_node,
             skin: skin_idx,
-            muscles: muscle_node_ids.clone(),
-            markers: marker_node_ids.clone(),
+            muscles: muscle_nodes,
+            markers: marker_node_ids,
         };
         animate(&mut w, c, &nodes)?;
+    }
+    if w.quantized {
+        let ext = "KHR_mesh_quantization".to_string();
+        w.root.extensions_used.push(ext.clone());
+        w.root.extensions_required.push(ext);
     }
 
     let meta = Meta {
@@ -624,6 +1120,25 @@ fn check_clip(model: &Canonical, clip: &Clip) -> Result<(), GlbError> {
             "skin target {t} has {} vertices, the skin {vertices}",
             clip.skin[t].len()
         ));
+    }
+    let b = &clip.skin_binding;
+    if !b.joints.is_empty() {
+        if b.joints.len() != vertices || b.weights.len() != vertices {
+            return bad(format!(
+                "the skin's binding has {} vertices, the skin {vertices}",
+                b.joints.len()
+            ));
+        }
+        let segments = model.segments.len();
+        if let Some(v) = (0..vertices).find(|&v| {
+            b.joints[v].iter().any(|&j| j as usize >= segments)
+                || b.weights[v].iter().any(|w| !w.is_finite() || *w < 0.0)
+                || b.weights[v].iter().sum::<f32>() <= 0.0
+        }) {
+            return bad(format!(
+                "the skin's binding of vertex {v} names a segment past {segments} or has bad weights"
+            ));
+        }
     }
     if !clip.muscles.is_empty() {
         if clip.muscles.len() != targets {
@@ -896,7 +1411,11 @@ pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
         }
     }
     let raw = gltf::Gltf::from_slice_without_validation(bytes)?;
-    let json = raw.document.into_json();
+    let mut json = raw.document.into_json();
+    // The quantized accessors are the walk's morph targets, which this reader skips: the
+    // gltf crate, which refuses the extension, never reads them.
+    json.extensions_required
+        .retain(|e| e != "KHR_mesh_quantization");
     accessors_in_range(&json)?;
     let document = gltf::Document::from_json(json)?;
     let blob = raw.blob.as_deref().unwrap_or(&[]);
@@ -1050,6 +1569,7 @@ mod tests {
             skin: vec![model.skin.mesh.positions.clone()],
             muscles: Vec::new(),
             markers: vec![markers; 2],
+            skin_binding: Binding::default(),
         };
         assert!(write_with(model, Some(&good)).is_ok());
         let mut short = good.clone();
@@ -1059,9 +1579,41 @@ mod tests {
         let mut beyond = good.clone();
         beyond.target_of_key[1] = 3;
         assert!(write_with(model, Some(&beyond)).is_err());
+        let mut unbound = good.clone();
+        unbound.skin_binding = Binding::rigid(model.segments.len() as u16, 3);
+        let err = write_with(model, Some(&unbound)).expect_err("a short binding");
+        assert!(err.to_string().contains("binding"), "{err}");
+        unbound.skin_binding =
+            Binding::rigid(model.segments.len() as u16, model.skin.mesh.positions.len());
+        let err = write_with(model, Some(&unbound)).expect_err("a segment past the end");
+        assert!(err.to_string().contains("names a segment"), "{err}");
         let mut backwards = good;
         backwards.times = vec![0.5, 0.5];
         assert!(write_with(model, Some(&backwards)).is_err());
+    }
+
+    #[test]
+    fn stored_weights_sum_to_255_and_unused_slots_name_joint_0() {
+        let (j, b) = weight_bytes(&[7, 3, 9, 2], &[0.333, 0.333, 0.334, 0.0]);
+        assert_eq!(b.iter().map(|x| *x as u32).sum::<u32>(), 255);
+        assert_eq!(j, [7, 3, 9, 0]);
+        let (j, b) = weight_bytes(&[5, 6, 0, 0], &[0.999, 0.001, 0.0, 0.0]);
+        assert_eq!(b, [255, 0, 0, 0]);
+        assert_eq!(j, [5, 0, 0, 0]);
+        let stored = as_stored(&Binding {
+            joints: vec![[1, 2, 0, 0]],
+            weights: vec![[0.25, 0.75, 0.0, 0.0]],
+        });
+        assert!((stored.weights[0].iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_sparse_target_keeps_what_moves_and_never_nothing() {
+        let d = vec![DVec3::ZERO, DVec3::new(0.0, 0.01, 0.0), DVec3::splat(1e-4)];
+        assert_eq!(over(&d, POSITION_TOLERANCE), [1]);
+        let still = vec![DVec3::ZERO, DVec3::splat(1e-5), DVec3::ZERO];
+        assert_eq!(over(&still, POSITION_TOLERANCE), [1]);
+        assert!(over(&[], POSITION_TOLERANCE).is_empty());
     }
 
     /// Regression: a model file of an older layout failed with "unknown field" instead of

@@ -2,7 +2,7 @@
 //! validates, holds the walk the way stock viewers play it, and reads back as the model.
 
 use crate::gltf_validator::validate;
-use crate::util::{canter, morphed_pony, root, stderr, stdout, tempdir};
+use crate::util::{canonical, canter, morphed_pony, root, stderr, stdout, tempdir};
 use serde_json::Value;
 use std::path::Path;
 
@@ -99,7 +99,16 @@ fn a_morphed_pony_walks_into_a_valid_glb() {
         rest.skin.mesh.positions.len()
     );
     // One animation: TRS keys on every segment, weights keys on the skin.
-    let doc = gltf::Gltf::from_slice(&bytes).expect("gltf").document;
+    // The gltf crate refuses the (required) KHR_mesh_quantization; its reader is used here
+    // for the document's structure only, unvalidated (the Khronos validator passed it).
+    let doc = gltf::Gltf::from_slice_without_validation(&bytes)
+        .expect("gltf")
+        .document;
+    assert!(
+        doc.extensions_required()
+            .any(|e| e == "KHR_mesh_quantization"),
+        "the walk's targets are quantized"
+    );
     let anims: Vec<_> = doc.animations().collect();
     assert_eq!(anims.len(), 1);
     let channels: Vec<_> = anims[0].channels().collect();
@@ -118,6 +127,16 @@ fn a_morphed_pony_walks_into_a_valid_glb() {
         .expect("skin mesh");
     let prim = skin.primitives().next().expect("primitive");
     assert_eq!(prim.morph_targets().count() as u64, per);
+    // Skinned to the segments (one joint per segment).
+    let skin_node = doc
+        .nodes()
+        .find(|n| n.name() == Some("skin"))
+        .expect("skin node");
+    assert_eq!(
+        skin_node.skin().map(|s| s.joints().count()),
+        Some(rest.segments.len())
+    );
+    assert!(prim.get(&gltf::Semantic::Joints(0)).is_some());
     assert!(
         prim.get(&gltf::Semantic::Normals).is_some(),
         "the skin has normals"
@@ -131,6 +150,73 @@ fn a_morphed_pony_walks_into_a_valid_glb() {
     assert!(
         (end - (3 * per) as f64 / 24.0).abs() < 1e-4,
         "ends at {end} s"
+    );
+}
+
+/// The walk a viewer plays from the file (skinning plus the residual morph targets, decoded
+/// by the specification in `gltf_eval`) is the walk canter computed, key by key: the skin
+/// within the residuals' tolerance, every muscle, and in a file a quarter of the dense one's
+/// size.
+#[test]
+fn the_file_plays_the_walk_canter_computed() {
+    let tmp = tempdir();
+    let morphed = morphed_pony(tmp.path(), 5);
+    let model = canter::glb::read(&std::fs::read(morphed).expect("morphed")).expect("model");
+    let (rest, _) = canter::export::gltf::normalised(&model, canonical()).expect("rest state");
+    let options = canter::morph::skin::SkinOptions::paper(&rest);
+    let anim = canter::export::gltf::walk(&rest, options, 2, 24.0).expect("walk");
+    let bytes = canter::export::gltf::glb(&rest, Some(&anim)).expect("glb");
+    let file = crate::gltf_eval::Gltf::parse(&bytes);
+    let clip = &anim.clip;
+    let skin = file.node_named("skin");
+    let muscles: Vec<usize> = rest
+        .muscles
+        .iter()
+        .map(|m| file.node_named(&format!("muscle:{}", m.name)))
+        .collect();
+    let limit = canter::glb::POSITION_TOLERANCE + 1e-4;
+    let mut skin_errors = Vec::new();
+    let mut muscle_worst: f64 = 0.0;
+    for key in 0..clip.times.len() {
+        let target = clip.target_of_key[key];
+        let shift = clip.travel[key];
+        let played = file.posed(skin, key);
+        for (p, q) in played.iter().zip(&clip.skin[target]) {
+            skin_errors.push(p.distance(*q + shift));
+        }
+        for (mi, &node) in muscles.iter().enumerate() {
+            let played = file.posed(node, key);
+            for (p, q) in played.iter().zip(&clip.muscles[target][mi]) {
+                muscle_worst = muscle_worst.max(p.distance(*q + shift));
+            }
+        }
+    }
+    skin_errors.sort_by(f64::total_cmp);
+    let worst = skin_errors.last().copied().unwrap_or(f64::NAN);
+    let median = skin_errors[skin_errors.len() / 2];
+    eprintln!(
+        "skin as played: median {:.3} mm, worst {:.3} mm; muscles worst {:.3} mm; file {:.1} MB",
+        median * 1e3,
+        worst * 1e3,
+        muscle_worst * 1e3,
+        bytes.len() as f64 / 1e6
+    );
+    assert!(
+        worst < limit,
+        "the skin is played {worst} m from canter's walk"
+    );
+    assert!(median < 5e-4, "median {median} m");
+    assert!(
+        muscle_worst < limit,
+        "a muscle is played {muscle_worst} m off"
+    );
+    // One full float target per frame would take 24 bytes a vertex; the residuals a
+    // fraction of that.
+    let dense = clip.skin.len() * rest.skin.mesh.positions.len() * 24;
+    assert!(
+        bytes.len() * 3 < dense,
+        "{} bytes for {dense} of dense targets",
+        bytes.len()
     );
 }
 

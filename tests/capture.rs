@@ -248,7 +248,11 @@ fn an_emulated_digitization_checks_a_nudged_point_survives_sigkill_and_resumes()
         .collect();
     assert!(flagged.contains(&ids[nudged].as_str()), "{flagged:?}");
     // The written report measures the components against the skin.
-    assert!(r["components_outside"]["max_mm"].is_f64(), "{}", r["components_outside"]);
+    assert!(
+        r["components_outside"]["max_mm"].is_f64(),
+        "{}",
+        r["components_outside"]
+    );
     assert!(flagged.len() <= 2, "{flagged:?}");
     t.keys(&["q"]);
     // Once canter has quit (and closed the arm's session), the resumed run's serial log is

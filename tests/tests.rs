@@ -1,6 +1,7 @@
 //! End-to-end tests of the `canter` binary and the committed artifacts. One binary for all
 //! integration tests (faster to build); one module per area.
 
+mod gltf_eval;
 mod util;
 
 mod animate;

@@ -58,6 +58,32 @@ fn rigid_segment(model: &Canonical, anchor: &Anchor) -> Option<usize> {
     }
 }
 
+/// The segments a muscle-anchored feature moves with, and how much of it each carries: the
+/// attachments either side of its slice, split by the slice's place between them.
+fn muscle_segments(model: &Canonical, feature: usize) -> Vec<(usize, f64)> {
+    let Some(Anchor::Muscle { muscle, s, .. }) = model.features.get(feature).map(|f| f.anchor)
+    else {
+        return Vec::new();
+    };
+    let Some(m) = model.muscles.get(muscle) else {
+        return Vec::new();
+    };
+    let slices = &m.attached_slices;
+    let k = slices
+        .windows(2)
+        .position(|w| s <= w[1] as f64)
+        .unwrap_or(slices.len().saturating_sub(2));
+    match (m.attachments.get(k), m.attachments.get(k + 1)) {
+        (Some(a), Some(b)) => {
+            let span = (slices[k + 1] as f64 - slices[k] as f64).max(1e-9);
+            let f = ((s - slices[k] as f64) / span).clamp(0.0, 1.0);
+            vec![(a.segment, 1.0 - f), (b.segment, f)]
+        }
+        (Some(a), None) => vec![(a.segment, 1.0)],
+        _ => Vec::new(),
+    }
+}
+
 impl SkinWeights {
     /// Factorises `model`'s zone interpolants (`options`; markers are never centres when
     /// posing) and computes every vertex's weight row.
@@ -138,6 +164,41 @@ impl SkinWeights {
             anchor_rest,
             rest_inverse: rest_frames.iter().map(|f| f.inverse()).collect(),
         })
+    }
+
+    /// Per skin vertex: each segment's share of its motion (the weight of the segment's
+    /// translation column, summed over the zones it takes part in), largest first. A rigid
+    /// move of every segment moves a vertex by the sum of its shares (one).
+    ///
+    /// A muscle anchor's share goes to the segments of the two attachments either side of
+    /// its slice, by where the slice lies between them.
+    pub fn segment_shares(&self, model: &Canonical) -> Vec<Vec<(u16, f64)>> {
+        let mut out: Vec<Vec<(u16, f64)>> = vec![Vec::new(); self.rest.len()];
+        for z in &self.zones {
+            for (c, col) in z.columns.iter().enumerate() {
+                let parts: Vec<(usize, f64)> = match *col {
+                    Column::Segment { segment, axis: 3 } => vec![(segment, 1.0)],
+                    Column::Segment { .. } => continue,
+                    Column::Feature { feature } => muscle_segments(model, feature),
+                };
+                for (i, &v) in z.vertices.iter().enumerate() {
+                    let Some(row) = out.get_mut(v as usize) else {
+                        continue;
+                    };
+                    for &(segment, part) in &parts {
+                        let w = z.w[(i, c)] as f64 * part;
+                        match row.iter_mut().find(|(s, _)| *s as usize == segment) {
+                            Some(e) => e.1 += w,
+                            None => row.push((segment as u16, w)),
+                        }
+                    }
+                }
+            }
+        }
+        for row in &mut out {
+            row.sort_by(|a, b| b.1.total_cmp(&a.1));
+        }
+        out
     }
 
     /// Bytes held by the weight rows.

@@ -5,13 +5,16 @@
 //!
 //! How the walk is stored, and why: the segments are nodes, so their motion is node
 //! rotation and translation keys, which every viewer plays and which carry the rigid
-//! bones and tissue. The skin and muscles deform by the zone interpolation (§4, §5.2),
-//! which no viewer implements, so each frame of one stride is a morph target and the
-//! morph weights are keyed one-hot; the stride repeats, so further cycles reuse the
-//! targets. The body's forward travel is a translation key on the model's top node, which
-//! keeps every target within one stride's motion. Skinning with joint weights (glTF
-//! skins) would be smaller but would bring back the rigid-attachment artefacts the
-//! interpolation avoids.
+//! bones, tissue and the muscles that ride one segment. The skin deforms by the zone
+//! interpolation (§4, §5.2), which no viewer implements; linear blend skinning alone would
+//! bring back the rigid-attachment artefacts the interpolation avoids. So the skin is
+//! skinned to the segments with weights fitted to the stride ([`crate::geometry::skinning`])
+//! and every frame of one stride is a morph target of what the blend misses, stored
+//! sparse (vertices within [`crate::glb::POSITION_TOLERANCE`] left out) and quantized; the
+//! morph weights are keyed one-hot and further cycles reuse the targets. A viewer thus
+//! plays canter's walk within that tolerance, in about a quarter of the file that one
+//! dense target per frame needs. The body's forward travel is a translation key on the
+//! model's top node.
 
 use crate::anim::SkinWeights;
 use crate::anim::rest::RestChange;
@@ -133,6 +136,10 @@ impl Animation {
         Some(crate::anim::baked(model, &f.pose.world(model), skin))
     }
 }
+
+/// Segments a skin vertex's joint weights are chosen from: those with the largest shares
+/// of its motion.
+const CANDIDATES: usize = 6;
 
 /// Median of `v` (empty: 0).
 fn median(mut v: Vec<f64>) -> f64 {
@@ -279,6 +286,25 @@ pub fn walk(
                 .collect(),
         );
     }
+    // The file carries the skin by joint weights fitted to this stride (each frame's
+    // morph target holds only what the blend misses).
+    let motions = Clip::motions(model, &clip.target_globals(model));
+    let candidates: Vec<Vec<(u16, f64)>> = weights
+        .segment_shares(model)
+        .into_iter()
+        .map(|row| {
+            row.into_iter()
+                .filter(|s| s.1 > 0.0)
+                .take(CANDIDATES)
+                .collect()
+        })
+        .collect();
+    clip.skin_binding = crate::geometry::skinning::fit(
+        &model.skin.mesh.positions,
+        &candidates,
+        &motions,
+        &clip.skin,
+    );
     let slip = foot_slip(&frames);
     // Heights of a marker over the first stride (morph-target frames).
     let heights = |id: &str| -> Vec<f64> {

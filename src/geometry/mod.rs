@@ -9,6 +9,7 @@ pub mod distance;
 pub mod implicit;
 pub mod mesh;
 pub mod shapes;
+pub mod skinning;
 
 pub use bvh::{Bvh, ClosestPoint, RayHit};
 pub use mesh::{MeshTopology, TriMesh};
