@@ -7,6 +7,7 @@ mod util;
 mod animate;
 mod bad_input;
 mod blender;
+mod browser;
 mod canonical;
 mod capture;
 mod cli;
