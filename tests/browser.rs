@@ -23,23 +23,7 @@ const AT: [f64; 4] = [0.1, 0.25, 0.4, 0.7];
 
 /// three.js's package directory, installing it with npm when it is not there yet.
 fn three_dir() -> PathBuf {
-    let dir = root().join("target/threejs");
-    let package = dir.join("node_modules/three");
-    if !package.join("package.json").exists() {
-        std::fs::create_dir_all(&dir).expect("mkdir");
-        let o = Command::new("npm")
-            .args(["install", "--no-audit", "--no-fund", "--prefix"])
-            .arg(&dir)
-            .arg(THREE)
-            .output()
-            .expect("npm is needed to install three.js (apt-get install npm)");
-        assert!(
-            o.status.success(),
-            "npm install {THREE} failed: {}",
-            stderr(&o)
-        );
-    }
-    package
+    npm_package(&root().join("target/threejs"), THREE)
 }
 
 /// The Chromium binary, or `None` after saying why the browser tests skip.

@@ -10,23 +10,7 @@ const VALIDATOR: &str = "gltf-validator@2.0.0-dev.3.10";
 /// The validator's directory, installing it with npm when it is not there yet.
 pub fn validator_dir() -> PathBuf {
     let dir = root().join("target/gltf-validator");
-    if !dir
-        .join("node_modules/gltf-validator/package.json")
-        .exists()
-    {
-        std::fs::create_dir_all(&dir).expect("mkdir");
-        let o = Command::new("npm")
-            .args(["install", "--no-audit", "--no-fund", "--prefix"])
-            .arg(&dir)
-            .arg(VALIDATOR)
-            .output()
-            .expect("npm is needed to install the Khronos glTF-Validator (apt-get install npm)");
-        assert!(
-            o.status.success(),
-            "npm install {VALIDATOR} failed: {}",
-            stderr(&o)
-        );
-    }
+    npm_package(&dir, VALIDATOR);
     dir
 }
 

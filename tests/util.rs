@@ -86,3 +86,27 @@ pub fn missing_tool(why: &str) {
     );
     eprintln!("SKIPPED: {why}");
 }
+
+/// `dir/node_modules/<name>` of the npm package `spec` (`name@version`), installing it into
+/// `dir` when it is not there yet.
+pub fn npm_package(dir: &Path, spec: &str) -> PathBuf {
+    let name = spec.rsplit_once('@').map_or(spec, |(n, _)| n);
+    let package = dir.join("node_modules").join(name);
+    if !package.join("package.json").exists() {
+        std::fs::create_dir_all(dir).expect("mkdir");
+        let o = Command::new("npm")
+            .args(["install", "--no-audit", "--no-fund", "--prefix"])
+            .arg(dir)
+            .arg(spec)
+            .output()
+            .unwrap_or_else(|e| {
+                panic!("npm is needed to install {spec} (apt-get install npm): {e}")
+            });
+        assert!(
+            o.status.success(),
+            "npm install {spec} failed: {}",
+            stderr(&o)
+        );
+    }
+    package
+}
