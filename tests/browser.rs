@@ -260,9 +260,10 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     let profile = d.join("chromium-profile");
 
     // The limits on component pixels are what shows today (canonical 6: a fleck at the
-    // elbow; this morph 16; its walk up to 356, lower-leg muscles and a flank tissue in
-    // the swing): they hold the line until the components stay inside the skin in every
-    // frame, when they become 0.
+    // elbow; this morph 17; its walk up to 276, nearly all of it the barrel and belly
+    // tissue at the flank while a hind leg swings forward; the lower-leg muscles showed up
+    // to 144 before they were anchored along their bones): they hold the line until the
+    // components stay inside the skin in every frame, when they become 0.
     let canonical_report = view(&browser, port, &profile, "horse.glb");
     check_file(&canonical_report, canonical(), "horse.glb", 12);
     assert_eq!(canonical_report["animations"], serde_json::json!([]));
@@ -272,7 +273,7 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     check_file(&morph_report, &model, "morphed.glb", 40);
 
     let walk = view(&browser, port, &profile, "walk.glb");
-    check_file(&walk, &model, "walk.glb", 600);
+    check_file(&walk, &model, "walk.glb", 300);
     // The clip three.js plays is the walk canter wrote: its name and length, the skin
     // skinned with one morph target per frame of a stride.
     let clips = walk["animations"].as_array().expect("animations");

@@ -146,6 +146,7 @@ fn print_summary(
         max_mm: o.max,
         component: o.component.clone(),
         vertices_beyond_limit: o.vertices_beyond_limit,
+        beyond_limit: Vec::new(),
     };
     writeln!(
         out,

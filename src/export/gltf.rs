@@ -100,6 +100,20 @@ pub struct OutsideFrame {
     pub component: String,
     /// Component vertices beyond the 5 mm limit, summed over the stride's frames.
     pub vertices_beyond_limit: usize,
+    /// Every component that reaches beyond the limit in some frame: how far at most and
+    /// in which frame, farthest first.
+    pub beyond_limit: Vec<ComponentFrame>,
+}
+
+/// How far one component reaches outside the skin over a stride.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct ComponentFrame {
+    /// The component (`bone …`, `muscle …`, `tissue …`).
+    pub component: String,
+    /// Its largest distance outside, millimetres.
+    pub max_mm: f64,
+    /// The frame of the stride where it reaches that.
+    pub frame: usize,
 }
 
 /// The frame of a stride whose skin is least whole.
@@ -263,6 +277,24 @@ pub fn walk(
             );
             qualities.push(mended.quality);
             outside.vertices_beyond_limit += o.vertices_beyond_limit;
+            for r in &o.beyond_limit {
+                match outside
+                    .beyond_limit
+                    .iter_mut()
+                    .find(|c| c.component == r.component)
+                {
+                    Some(c) if c.max_mm >= r.max_mm => {}
+                    Some(c) => {
+                        c.max_mm = r.max_mm;
+                        c.frame = k;
+                    }
+                    None => outside.beyond_limit.push(ComponentFrame {
+                        component: r.component.clone(),
+                        max_mm: r.max_mm,
+                        frame: k,
+                    }),
+                }
+            }
             if o.max_mm > outside.max || k == 0 {
                 outside.max = o.max_mm;
                 outside.frame = k;
@@ -305,6 +337,9 @@ pub fn walk(
         &motions,
         &clip.skin,
     );
+    outside
+        .beyond_limit
+        .sort_by(|a, b| b.max_mm.total_cmp(&a.max_mm));
     let slip = foot_slip(&frames);
     // Heights of a marker over the first stride (morph-target frames).
     let heights = |id: &str| -> Vec<f64> {

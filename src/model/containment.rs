@@ -17,6 +17,18 @@ pub struct ComponentsOutside {
     pub component: String,
     /// Component vertices more than [`LIMIT_MM`] outside.
     pub vertices_beyond_limit: usize,
+    /// Every component reaching more than [`LIMIT_MM`] outside, farthest first.
+    #[serde(default)]
+    pub beyond_limit: Vec<ComponentReach>,
+}
+
+/// How far one component reaches outside the skin.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ComponentReach {
+    /// The component (`bone …`, `muscle …`, `tissue …`).
+    pub component: String,
+    /// Its largest distance outside, millimetres.
+    pub max_mm: f64,
 }
 
 impl ComponentsOutside {
@@ -69,6 +81,7 @@ pub fn outside_of(
     let bvh = Bvh::new(skin);
     let normals = skin.vertex_normals();
     for (name, positions) in parts {
+        let mut reach: f64 = 0.0;
         for p in *positions {
             let Some(s) = signed(&bvh, skin, &normals, *p, SEARCH_M) else {
                 continue;
@@ -77,12 +90,21 @@ pub fn outside_of(
             if d > LIMIT_MM {
                 out.vertices_beyond_limit += 1;
             }
+            reach = reach.max(d);
             if d > out.max_mm {
                 out.max_mm = d;
                 out.component = (*name).to_string();
             }
         }
+        if reach > LIMIT_MM {
+            out.beyond_limit.push(ComponentReach {
+                component: (*name).to_string(),
+                max_mm: reach,
+            });
+        }
     }
+    out.beyond_limit
+        .sort_by(|a, b| b.max_mm.total_cmp(&a.max_mm));
     out
 }
 
@@ -187,5 +209,19 @@ mod tests {
         assert!(moved.max_mm > base.max_mm + 50.0, "{base:?} {moved:?}");
         assert_eq!(moved.component, format!("bone {name}"));
         assert!(moved.vertices_beyond_limit > base.vertices_beyond_limit);
+        // Listed first among the components beyond the limit, with the same distance.
+        let first = moved
+            .beyond_limit
+            .first()
+            .expect("a component beyond the limit");
+        assert_eq!(first.component, format!("bone {name}"));
+        assert_eq!(first.max_mm, moved.max_mm);
+        assert!(
+            moved
+                .beyond_limit
+                .windows(2)
+                .all(|w| w[0].max_mm >= w[1].max_mm)
+        );
+        assert!(moved.beyond_limit.iter().all(|c| c.max_mm > LIMIT_MM));
     }
 }
