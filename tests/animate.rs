@@ -220,6 +220,53 @@ fn the_file_plays_the_walk_canter_computed() {
     );
 }
 
+/// The lower legs' muscles bend with the knee, hock and fetlock (their `via` anchors along
+/// the bones): in the canonical's walk the fore digital extensor reached 109 mm outside the
+/// skin when it spanned forearm to pastern as one chord. Now the fore digital muscles and
+/// the hind flexors stay within the 5 mm limit and no muscle reaches 30 mm (the hind
+/// extensor, anchored on the cannon only, 23 mm at the hock).
+#[test]
+fn the_lower_leg_muscles_bend_with_their_joints_in_the_canonical_walk() {
+    let tmp = tempdir();
+    let model = root().join("canonical/horse.glb");
+    let o = canter(
+        tmp.path(),
+        &[
+            "animate",
+            model.to_str().expect("utf8"),
+            "--cycles",
+            "1",
+            "--out",
+            "walk.glb",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "animate: {}", stderr(&o));
+    let s: Value = serde_json::from_str(&stdout(&o)).expect("animate --json");
+    let beyond = s["components_outside_mm"]["beyond_limit"]
+        .as_array()
+        .expect("beyond_limit");
+    let muscles: Vec<(&str, f64)> = beyond
+        .iter()
+        .filter_map(|c| Some((c["component"].as_str()?, c["max_mm"].as_f64()?)))
+        .filter(|(n, _)| n.starts_with("muscle "))
+        .collect();
+    for part in [
+        "digital_extensor_fore",
+        "digital_flexors_fore",
+        "digital_flexors_hind",
+    ] {
+        assert!(
+            muscles.iter().all(|(n, _)| !n.contains(part)),
+            "{part} reaches beyond 5 mm: {muscles:?}"
+        );
+    }
+    assert!(
+        muscles.iter().all(|(_, mm)| *mm < 30.0),
+        "a muscle reaches 30 mm outside the skin: {muscles:?}"
+    );
+}
+
 #[test]
 fn export_gltf_writes_every_layer_and_validates() {
     let tmp = tempdir();
