@@ -277,21 +277,14 @@ impl Writer {
         bounds: Option<(serde_json::Value, serde_json::Value)>,
     ) -> json::Index<json::Accessor> {
         let view = self.view(bytes, target);
-        let (min, max) = bounds.unzip();
-        self.root.push(json::Accessor {
-            buffer_view: Some(view),
-            byte_offset: None,
-            count: USize64(count as u64),
-            component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
-            type_: Checked::Valid(type_),
-            min,
-            max,
-            normalized: false,
-            sparse: None,
-            name: None,
-            extensions: None,
-            extras: Default::default(),
-        })
+        self.root.push(accessor_json(
+            Some(view),
+            count,
+            (component, type_),
+            false,
+            None,
+            bounds,
+        ))
     }
 
     fn vec3s(&mut self, v: &[[f32; 3]], with_bounds: bool) -> json::Index<json::Accessor> {
@@ -403,21 +396,14 @@ impl Writer {
                 extras: Default::default(),
             }
         });
-        let (min, max) = bounds.unzip();
-        self.root.push(json::Accessor {
-            buffer_view: None,
-            byte_offset: None,
-            count: USize64(count as u64),
-            component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
-            type_: Checked::Valid(type_),
-            min,
-            max,
+        self.root.push(accessor_json(
+            None,
+            count,
+            (component, type_),
             normalized,
             sparse,
-            name: None,
-            extensions: None,
-            extras: Default::default(),
-        })
+            bounds,
+        ))
     }
 
     /// One morph target from residual displacements: the vertices whose position moves by
@@ -534,20 +520,14 @@ impl Writer {
         if let Some(v) = self.root.buffer_views.get_mut(view.value()) {
             v.byte_stride = Some(json::buffer::Stride(4));
         }
-        self.root.push(json::Accessor {
-            buffer_view: Some(view),
-            byte_offset: None,
-            count: USize64(n.len() as u64),
-            component_type: Checked::Valid(json::accessor::GenericComponentType(ComponentType::I8)),
-            type_: Checked::Valid(Type::Vec3),
-            min: None,
-            max: None,
-            normalized: true,
-            sparse: None,
-            name: None,
-            extensions: None,
-            extras: Default::default(),
-        })
+        self.root.push(accessor_json(
+            Some(view),
+            n.len(),
+            (ComponentType::I8, Type::Vec3),
+            true,
+            None,
+            None,
+        ))
     }
 
     /// `JOINTS_0` (unsigned bytes, or shorts past 256 segments) and `WEIGHTS_0` (normalised
@@ -677,6 +657,33 @@ impl Writer {
             extensions: None,
             extras: names,
         })
+    }
+}
+
+/// An accessor of `count` elements of `kind` (component and element type) in `view` (none:
+/// zeros, or what `sparse` sets), `normalized` integers or not, with `bounds` (min, max).
+fn accessor_json(
+    view: Option<json::Index<json::buffer::View>>,
+    count: usize,
+    kind: (json::accessor::ComponentType, json::accessor::Type),
+    normalized: bool,
+    sparse: Option<json::accessor::sparse::Sparse>,
+    bounds: Option<(serde_json::Value, serde_json::Value)>,
+) -> json::Accessor {
+    let (min, max) = bounds.unzip();
+    json::Accessor {
+        buffer_view: view,
+        byte_offset: None,
+        count: USize64(count as u64),
+        component_type: Checked::Valid(json::accessor::GenericComponentType(kind.0)),
+        type_: Checked::Valid(kind.1),
+        min,
+        max,
+        normalized,
+        sparse,
+        name: None,
+        extensions: None,
+        extras: Default::default(),
     }
 }
 
