@@ -3,7 +3,8 @@
 //! normal). A viewer that shows every layer shows a component that pokes through.
 
 use super::Canonical;
-use crate::geometry::bvh::Bvh;
+use crate::geometry::cover::{CoverOptions, Covered, cover};
+use crate::geometry::side::SurfaceSide;
 use glam::DVec3;
 
 /// How far the components reach outside the skin.
@@ -78,12 +79,11 @@ pub fn outside_of(
     if skin.triangles.is_empty() {
         return out;
     }
-    let bvh = Bvh::new(skin);
-    let normals = skin.vertex_normals();
+    let side = SurfaceSide::new(skin);
     for (name, positions) in parts {
         let mut reach: f64 = 0.0;
         for p in *positions {
-            let Some(s) = signed(&bvh, skin, &normals, *p, SEARCH_M) else {
+            let Some(s) = side.signed(*p, SEARCH_M) else {
                 continue;
             };
             let d = s.max(0.0) * 1e3;
@@ -108,6 +108,37 @@ pub fn outside_of(
     out
 }
 
+/// Pushes `model`'s skin out over its components as they stand ([`cover`]): the
+/// canonical builder's implicit surface runs thinner than the coffin bone at the hoof
+/// (16.8 mm through before). Marker positions move with their vertices.
+pub fn cover_skin(model: &mut Canonical) -> Covered {
+    let parts: Vec<Vec<DVec3>> = model
+        .bone_meshes_world()
+        .into_iter()
+        .chain(model.muscle_meshes_world())
+        .chain(model.tissue_meshes_world())
+        .map(|m| m.positions)
+        .collect();
+    let views: Vec<&[DVec3]> = parts.iter().map(|p| &p[..]).collect();
+    let mesh = &mut model.skin.mesh;
+    let before = mesh.positions.clone();
+    let neighbours = mesh.vertex_neighbours();
+    let done = cover(
+        &mesh.triangles,
+        &neighbours,
+        &mut mesh.positions,
+        &views,
+        CoverOptions::default(),
+    );
+    for k in &mut model.markers {
+        let v = k.vertex as usize;
+        if let (Some(p), Some(q)) = (model.skin.mesh.positions.get(v), before.get(v)) {
+            k.position += *p - *q;
+        }
+    }
+    done
+}
+
 /// The vertices of each bone, then each tissue, of `model` at rest that lie within
 /// `depth` metres of its skin (or outside it): the only ones a pose can bring through the
 /// skin, since the skin follows the bones it is anchored to (§2) everywhere but at the
@@ -117,8 +148,7 @@ pub fn near_skin(model: &Canonical, depth: f64) -> Vec<Vec<usize>> {
     if skin.triangles.is_empty() {
         return Vec::new();
     }
-    let bvh = Bvh::new(skin);
-    let normals = skin.vertex_normals();
+    let side = SurfaceSide::new(skin);
     model
         .bone_meshes_world()
         .iter()
@@ -126,65 +156,12 @@ pub fn near_skin(model: &Canonical, depth: f64) -> Vec<Vec<usize>> {
         .map(|m| {
             (0..m.positions.len())
                 .filter(|&i| {
-                    signed(&bvh, skin, &normals, m.positions[i], depth).is_some_and(|s| s > -depth)
+                    side.signed(m.positions[i], depth)
+                        .is_some_and(|s| s > -depth)
                 })
                 .collect()
         })
         .collect()
-}
-
-/// `p`'s signed distance from the skin `mesh` (its `bvh` and vertex `normals`), positive
-/// outside, searching `reach`; `None` when no skin is that near (then it is deep inside).
-/// The side is the skin's interpolated normal at the closest point, confirmed by the ray
-/// crossings where it says outside (near a crease or a thin part the normal can mislead).
-fn signed(
-    bvh: &Bvh,
-    mesh: &crate::geometry::TriMesh,
-    normals: &[DVec3],
-    p: DVec3,
-    reach: f64,
-) -> Option<f64> {
-    let c = bvh.closest_point(p, reach)?;
-    let [a, b, d] = mesh.triangles[c.triangle as usize].map(|i| i as usize);
-    let w = barycentric(
-        c.point,
-        mesh.positions[a],
-        mesh.positions[b],
-        mesh.positions[d],
-    );
-    let normal = normals[a] * w.x + normals[b] * w.y + normals[d] * w.z;
-    let out = (p - c.point).dot(normal) > 0.0 && crossings(bvh, p).is_multiple_of(2);
-    Some(if out { c.distance } else { -c.distance })
-}
-
-/// How many times a ray from `p` (in a fixed direction, oblique to the body's axes)
-/// crosses the skin.
-fn crossings(bvh: &Bvh, p: DVec3) -> usize {
-    let dir = DVec3::new(0.31, 0.87, 0.38).normalize();
-    let mut t = 0.0;
-    let mut n = 0;
-    while let Some(hit) = bvh.cast_ray(p, dir, t, 100.0) {
-        n += 1;
-        t = hit.t + 1e-7;
-        if n > 1000 {
-            break;
-        }
-    }
-    n
-}
-
-/// Barycentric weights of `p` (on the triangle's plane) for corners `a`, `b`, `c`.
-fn barycentric(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
-    let (v0, v1, v2) = (b - a, c - a, p - a);
-    let (d00, d01, d11) = (v0.dot(v0), v0.dot(v1), v1.dot(v1));
-    let (d20, d21) = (v2.dot(v0), v2.dot(v1));
-    let den = d00 * d11 - d01 * d01;
-    if den.abs() < 1e-30 {
-        return DVec3::new(1.0, 0.0, 0.0);
-    }
-    let v = (d11 * d20 - d01 * d21) / den;
-    let w = (d00 * d21 - d01 * d20) / den;
-    DVec3::new(1.0 - v - w, v, w)
 }
 
 #[cfg(test)]

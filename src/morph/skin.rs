@@ -34,25 +34,13 @@ pub const SEAM_BAND: f64 = 0.04;
 /// a seam the zone across it, weighted by a smoothstep of the distance (½ each on the
 /// seam). Distances are along mesh edges from the seam's midpoints.
 pub fn seam_shares(skin: &SkinMesh, band: f64) -> Vec<Vec<(usize, f64)>> {
-    use std::cmp::Ordering;
+    use crate::geometry::Keyed;
+    use std::cmp::Reverse;
     use std::collections::BinaryHeap;
     let p = &skin.mesh.positions;
     let n = p.len();
     let zone = |v: usize| skin.zone.get(v).map_or(0, |z| *z as usize);
     let nb = skin.mesh.vertex_neighbours();
-    #[derive(PartialEq)]
-    struct Item(f64, usize, usize);
-    impl Eq for Item {}
-    impl PartialOrd for Item {
-        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-            Some(self.cmp(o))
-        }
-    }
-    impl Ord for Item {
-        fn cmp(&self, o: &Self) -> Ordering {
-            o.0.total_cmp(&self.0)
-        }
-    }
     // Distance to the nearest seam and the zone across it.
     let mut best: Vec<(f64, usize)> = vec![(f64::INFINITY, usize::MAX); n];
     let mut heap = BinaryHeap::new();
@@ -63,12 +51,12 @@ pub fn seam_shares(skin: &SkinMesh, band: f64) -> Vec<Vec<(usize, f64)>> {
                 let d = 0.5 * p[v].distance(p[u]);
                 if d < best[v].0 {
                     best[v] = (d, zone(u));
-                    heap.push(Item(d, v, zone(u)));
+                    heap.push(Reverse(Keyed(d, (v, zone(u)))));
                 }
             }
         }
     }
-    while let Some(Item(d, v, other)) = heap.pop() {
+    while let Some(Reverse(Keyed(d, (v, other)))) = heap.pop() {
         if d > best[v].0 || d > band {
             continue;
         }
@@ -80,7 +68,7 @@ pub fn seam_shares(skin: &SkinMesh, band: f64) -> Vec<Vec<(usize, f64)>> {
             let du = d + p[v].distance(p[u]);
             if du < best[u].0 && du <= band {
                 best[u] = (du, other);
-                heap.push(Item(du, u, other));
+                heap.push(Reverse(Keyed(du, (u, other))));
             }
         }
     }

@@ -1,0 +1,121 @@
+//! Which side of a closed surface a point lies on, and how far from it: the closest point
+//! on the triangles, the side by the surface's interpolated normal there, confirmed by ray
+//! crossings where the normal says outside (near a crease or a thin part it can mislead).
+
+use super::{Bvh, TriMesh};
+use glam::DVec3;
+
+/// A closed triangle surface ready for side queries.
+#[derive(Clone, Debug)]
+pub struct SurfaceSide {
+    bvh: Bvh,
+    triangles: Vec<[u32; 3]>,
+    positions: Vec<DVec3>,
+    normals: Vec<DVec3>,
+}
+
+/// A point's place relative to the surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Nearest {
+    /// Signed distance to the surface: positive outside.
+    pub distance: f64,
+    /// The triangle holding the closest point.
+    pub triangle: usize,
+    /// The closest point's barycentric weights for the triangle's corners.
+    pub weights: DVec3,
+}
+
+impl SurfaceSide {
+    /// Prepares `mesh` (closed, outward-wound) for queries.
+    pub fn new(mesh: &TriMesh) -> SurfaceSide {
+        SurfaceSide {
+            bvh: Bvh::new(mesh),
+            triangles: mesh.triangles.clone(),
+            positions: mesh.positions.clone(),
+            normals: mesh.vertex_normals(),
+        }
+    }
+
+    /// The surface's vertex normals (unit, area-weighted).
+    pub fn normals(&self) -> &[DVec3] {
+        &self.normals
+    }
+
+    /// Where `p` lies, searching `reach` metres; `None` when the surface is not that near
+    /// (or has no triangles).
+    pub fn nearest(&self, p: DVec3, reach: f64) -> Option<Nearest> {
+        let c = self.bvh.closest_point(p, reach)?;
+        let t = c.triangle as usize;
+        let [a, b, d] = self.triangles[t].map(|i| i as usize);
+        let w = barycentric(
+            c.point,
+            self.positions[a],
+            self.positions[b],
+            self.positions[d],
+        );
+        let normal = self.normals[a] * w.x + self.normals[b] * w.y + self.normals[d] * w.z;
+        let out = (p - c.point).dot(normal) > 0.0 && self.crossings(p).is_multiple_of(2);
+        Some(Nearest {
+            distance: if out { c.distance } else { -c.distance },
+            triangle: t,
+            weights: w,
+        })
+    }
+
+    /// `p`'s signed distance (positive outside) within `reach`.
+    pub fn signed(&self, p: DVec3, reach: f64) -> Option<f64> {
+        self.nearest(p, reach).map(|n| n.distance)
+    }
+
+    /// How many times a ray from `p` (in a fixed direction, oblique to the body's axes)
+    /// crosses the surface.
+    fn crossings(&self, p: DVec3) -> usize {
+        let dir = DVec3::new(0.31, 0.87, 0.38).normalize();
+        let mut t = 0.0;
+        let mut n = 0;
+        while let Some(hit) = self.bvh.cast_ray(p, dir, t, 100.0) {
+            n += 1;
+            t = hit.t + 1e-7;
+            if n > 1000 {
+                break;
+            }
+        }
+        n
+    }
+}
+
+/// Barycentric weights of `p` (on the triangle's plane) for corners `a`, `b`, `c`.
+pub fn barycentric(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (v0, v1, v2) = (b - a, c - a, p - a);
+    let (d00, d01, d11) = (v0.dot(v0), v0.dot(v1), v1.dot(v1));
+    let (d20, d21) = (v2.dot(v0), v2.dot(v1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() < 1e-30 {
+        return DVec3::new(1.0, 0.0, 0.0);
+    }
+    let v = (d11 * d20 - d01 * d21) / den;
+    let w = (d00 * d21 - d01 * d20) / den;
+    DVec3::new(1.0 - v - w, v, w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::shapes;
+
+    #[test]
+    fn points_in_and_out_of_a_sphere_get_their_signed_distance() {
+        let s = SurfaceSide::new(&shapes::ellipsoid_oriented(
+            DVec3::ZERO,
+            glam::DMat3::IDENTITY,
+            DVec3::splat(1.0),
+            48,
+            24,
+        ));
+        let out = s.signed(DVec3::new(0.0, 0.0, 1.2), 1.0).expect("near");
+        let inside = s.signed(DVec3::new(0.0, 0.5, 0.0), 1.0).expect("near");
+        assert!((out - 0.2).abs() < 0.01, "{out}");
+        assert!((inside + 0.5).abs() < 0.01, "{inside}");
+        assert_eq!(s.signed(DVec3::new(0.0, 0.0, 3.0), 0.5), None);
+    }
+}
