@@ -115,22 +115,41 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
     let params = &spec.creature.skin;
     let shapes: Vec<_> = muscles.iter().map(|m| m.shape(&world)).collect();
     let mesh = skin_surface(&r, &shapes, params, params.cell, progress)?;
+    let mut model = Canonical {
+        name: spec.creature.name.clone(),
+        segments,
+        bones,
+        muscles,
+        tissues,
+        skin: SkinMesh {
+            mesh,
+            zone: Vec::new(),
+        },
+        features: Vec::new(),
+        markers: Vec::new(),
+        zones: Vec::new(),
+        morph: r.morph.clone(),
+    };
+    // Where the implicit surface runs thinner than a component (a hoof wall, a cannon's
+    // front), the skin is pushed out over it before anything is anchored to the skin.
+    crate::model::containment::cover_skin(&mut model);
+    let mesh = &model.skin.mesh;
 
     progress(Stage::Features, 0.0);
-    let skin_bvh = crate::geometry::Bvh::new(&mesh);
+    let skin_bvh = crate::geometry::Bvh::new(mesh);
     let comps = features::Components {
         resolved: &r,
-        bones: &bones,
+        bones: &model.bones,
         world: &world,
         muscles: &shapes,
-        tissues: &tissues,
+        tissues: &model.tissues,
     };
-    let features = features::find(&comps, &mesh, &skin_bvh, &spec.creature.features);
-    let markers = markers(&r, &bones, &world, &shapes, &mesh, &skin_bvh);
+    let features = features::find(&comps, mesh, &skin_bvh, &spec.creature.features);
+    let markers = markers(&r, &model.bones, &world, &shapes, mesh, &skin_bvh);
     progress(Stage::Features, 1.0);
 
     progress(Stage::Zones, 0.0);
-    let (zone, neighbours) = zones::assign(&r, &world, &bones, &tissues, &mesh);
+    let (zone, neighbours) = zones::assign(&r, &world, &model.bones, &model.tissues, mesh);
     let zones = r
         .zones
         .iter()
@@ -142,18 +161,11 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
         .collect();
     progress(Stage::Zones, 1.0);
 
-    Ok(Canonical {
-        name: spec.creature.name.clone(),
-        segments,
-        bones,
-        muscles,
-        tissues,
-        skin: SkinMesh { mesh, zone },
-        features,
-        markers,
-        zones,
-        morph: r.morph.clone(),
-    })
+    model.skin.zone = zone;
+    model.features = features;
+    model.markers = markers;
+    model.zones = zones;
+    Ok(model)
 }
 
 /// The skin as the builder makes it: the smooth implicit union of the bones the skin wraps,
