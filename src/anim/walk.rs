@@ -87,6 +87,8 @@ pub struct Walk {
     neck_length: f64,
     /// The root joint at rest: the body pitches about it.
     pivot: DVec3,
+    /// Where each hoof stands across at rest ([`Limb::ALL`] order), metres: its track.
+    lanes: [f64; 4],
     /// Stride time, seconds.
     pub stride_s: f64,
 }
@@ -171,7 +173,7 @@ impl Walk {
                 .max(0.1),
             _ => 0.8,
         };
-        Ok(Walk {
+        let mut walk = Walk {
             curves: WalkCurves::new(),
             joints,
             hooves,
@@ -186,8 +188,11 @@ impl Walk {
                 .iter()
                 .find(|s| s.parent.is_none())
                 .map_or(DVec3::ZERO, |s| s.world_from_segment.translation),
+            lanes: [0.0; 4],
             stride_s: stride_seconds(model.withers_height()),
-        })
+        };
+        walk.lanes = walk.hoof_points(&model.rest_transforms()).map(|p| p.x);
+        Ok(walk)
     }
 
     /// Turns `segment` of `pose` (if any) by `angle` about the world axis `axis` as it is
@@ -300,7 +305,11 @@ impl Walk {
             }
             let step = if w > 0.0 { v / w } else { DVec3::ZERO };
             let prev = out[i];
-            out[i + 1] = Carry::new(prev.x + step.x, 0.0, prev.z + step.z, 0.0);
+            // Forward only: the planted hooves drift across as the pelvis rolls, and
+            // carrying the body after them swung it ±20 cm from side to side (a horse's
+            // sways a few cm), landing both hinds on one line. The limbs hold the hooves
+            // across instead ([`Walk::sideways`]).
+            out[i + 1] = Carry::new(prev.x, 0.0, prev.z + step.z, 0.0);
         }
         for (i, o) in out.iter_mut().enumerate() {
             let t = i as f64 / n as f64;
@@ -406,10 +415,11 @@ impl Walk {
             };
             // Grid indices of this limb's stance, from touchdown, and its swing.
             let (start, stance_n) = Self::stance_window(*limb);
-            // The hoof lands where the curves put it, and stays there.
+            // The hoof lands where the curves put it along the way, in its own track
+            // across (the trunk's roll would set it down under the body), and stays there.
             let t0 = start as f64 / n as f64;
             let p = hoof(t0);
-            let target = DVec3::new(p.x, 0.0, p.z);
+            let target = DVec3::new(self.lanes[k], 0.0, p.z);
             let solved: Vec<DVec3> = (0..stance_n)
                 .map(|j| self.reach(model, grid, k, (start + j) as f64 / n as f64, target))
                 .collect();
@@ -423,7 +433,13 @@ impl Walk {
                 } else {
                     let s = (j - stance_n) as f64 / swing_n.max(1) as f64;
                     let s = crate::geometry::smoothstep(0.0, 1.0, s);
-                    lift.lerp(land, s)
+                    // The swinging hoof keeps to its own track, across where it stands:
+                    // the pelvis dropping on its side would carry it under the body,
+                    // through the planted leg.
+                    let t = i as f64 / n as f64;
+                    let mut base = self.joint_pose(model, t);
+                    base.body = self.carried(grid, t);
+                    self.sideways(model, &base, k, lift.lerp(land, s), target.x)
                 };
             }
             fix[n][k] = fix[0][k];
@@ -507,16 +523,22 @@ impl Walk {
         let v = yz(target - joint);
         // The turn about +X taking u to v: (y, z) rotates as (y cos φ − z sin φ, y sin φ + z cos φ).
         let a = (u.x * v.y - u.y * v.x).atan2(u.x * v.x + u.y * v.y);
-        // Then sideways: a turn c about the body's long axis at the upper joint moves the
-        // hoof across by about c times its depth below the joint.
-        let mut turn = DVec3::new(a, b, 0.0);
+        self.sideways(model, &base, k, DVec3::new(a, b, 0.0), target.x)
+    }
+
+    /// `turn` with its sideways part (about the body's long axis at the upper joint) set
+    /// so that limb `k`'s hoof, in `base` with the turn applied, stands across at `x`: a
+    /// turn c moves the hoof across by about c times its depth below the joint.
+    fn sideways(&self, model: &Canonical, base: &Pose, k: usize, mut turn: DVec3, x: f64) -> DVec3 {
+        let (upper, _) = self.levers[k];
+        let (s, q) = self.hooves[k];
         for _ in 0..2 {
             let mut p = base.clone();
             self.lever(model, &mut p, k, turn);
             let w = p.world(model);
             let hoof = w[s].transform_point3(q);
             let depth = (w[upper].translation.y - hoof.y).max(0.1);
-            turn.z += (target.x - hoof.x) / depth;
+            turn.z += (x - hoof.x) / depth;
         }
         turn
     }
@@ -757,5 +779,48 @@ mod tests {
         let lf = Limb::ALL.iter().position(|l| *l == Limb::LeftFore).unwrap();
         let top = frames.iter().map(|f| f.hooves[lf].y).fold(0.0, f64::max);
         assert!(top > 0.08, "left fore lifts only {top} m");
+    }
+
+    #[test]
+    fn a_swinging_leg_passes_the_planted_one_without_touching_it() {
+        // Bones from the cannon down, per side and pair, in every frame of a stride: a
+        // hoof that drifts across its lane (the pelvis dropping on the swinging side) puts
+        // one pastern through the other, and the skin over both tears.
+        let m = model();
+        let walk = Walk::new(m).unwrap();
+        let lower = |side: &str, fore: bool| -> Vec<usize> {
+            m.bones
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| {
+                    b.name.starts_with(side)
+                        && b.name.contains(if fore { "fore" } else { "hind" })
+                        && ["cannon", "p1", "p2", "p3"]
+                            .iter()
+                            .any(|n| b.name.contains(n))
+                })
+                .map(|(i, _)| i)
+                .collect()
+        };
+        let mut closest = f64::INFINITY;
+        for f in walk.frames(m, 1, 15.0) {
+            let meshes = m.bone_meshes_at(&f.pose.world(m));
+            for fore in [true, false] {
+                let points = |side| -> Vec<DVec3> {
+                    lower(side, fore)
+                        .iter()
+                        .flat_map(|&i| meshes[i].positions.iter().copied())
+                        .collect()
+                };
+                let (l, r) = (points("l_"), points("r_"));
+                assert!(!l.is_empty() && !r.is_empty());
+                for p in &l {
+                    for q in &r {
+                        closest = closest.min(p.distance(*q));
+                    }
+                }
+            }
+        }
+        assert!(closest > 0.02, "lower legs {:.1} mm apart", closest * 1e3);
     }
 }
