@@ -220,51 +220,55 @@ fn the_file_plays_the_walk_canter_computed() {
     );
 }
 
-/// The lower legs' muscles bend with the knee, hock and fetlock (their `via` anchors along
-/// the bones): in the canonical's walk the fore digital extensor reached 109 mm outside the
-/// skin when it spanned forearm to pastern as one chord. Now the fore digital muscles and
-/// the hind flexors stay within the 5 mm limit and no muscle reaches 30 mm (the hind
-/// extensor, anchored on the cannon only, 23 mm at the hock).
+/// What a viewer shows of the walk with every layer on is the skin: no bone, muscle or tissue vertex more than 5 mm outside the posed skin in any
+/// frame of the canonical's walk or of a morph of each preset, at its own proportions. The
+/// skin is pushed out over what reaches it (`geometry::cover`); before, the canonical's
+/// walk reached 36.4 mm (the belly tissue) and the demo pony's 35.4 mm (the barrel).
 #[test]
-fn the_lower_leg_muscles_bend_with_their_joints_in_the_canonical_walk() {
+fn nothing_pokes_through_the_skin_in_any_frame_of_any_walk() {
     let tmp = tempdir();
-    let model = root().join("canonical/horse.glb");
-    let o = canter(
-        tmp.path(),
-        &[
-            "animate",
-            model.to_str().expect("utf8"),
-            "--cycles",
-            "1",
-            "--out",
-            "walk.glb",
-            "--json",
-        ],
-    );
-    assert!(o.status.success(), "animate: {}", stderr(&o));
-    let s: Value = serde_json::from_str(&stdout(&o)).expect("animate --json");
-    let beyond = s["components_outside_mm"]["beyond_limit"]
-        .as_array()
-        .expect("beyond_limit");
-    let muscles: Vec<(&str, f64)> = beyond
-        .iter()
-        .filter_map(|c| Some((c["component"].as_str()?, c["max_mm"].as_f64()?)))
-        .filter(|(n, _)| n.starts_with("muscle "))
-        .collect();
-    for part in [
-        "digital_extensor_fore",
-        "digital_flexors_fore",
-        "digital_flexors_hind",
-    ] {
+    let mut models = vec![("canonical".to_string(), root().join("canonical/horse.glb"))];
+    for preset in ["pony", "riding", "draft"] {
+        let dir = tmp.path().join(preset);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let o = canter(
+            &dir,
+            &["synth", "--preset", preset, "--seed", "5", "--out", "t"],
+        );
+        assert!(o.status.success(), "synth {preset}: {}", stderr(&o));
+        let o = canter(&dir, &["morph", "--markers", "t/markers.csv", "--out", "m"]);
+        assert!(o.status.success(), "morph {preset}: {}", stderr(&o));
+        models.push((preset.to_string(), dir.join("m/morphed.glb")));
+    }
+    let mut worst = Vec::new();
+    for (name, model) in &models {
+        let o = canter(
+            tmp.path(),
+            &[
+                "animate",
+                model.to_str().expect("utf8"),
+                "--cycles",
+                "1",
+                "--out",
+                &format!("{name}-walk.glb"),
+                "--json",
+            ],
+        );
+        assert!(o.status.success(), "animate {name}: {}", stderr(&o));
+        let s: Value = serde_json::from_str(&stdout(&o)).expect("animate --json");
+        let c = &s["components_outside_mm"];
+        let max = c["max"].as_f64().expect("max");
+        worst.push(format!("{name} {max:.1} mm ({})", c["component"]));
+        assert_eq!(c["vertices_beyond_limit"].as_u64(), Some(0), "{name}: {c}");
+        assert!(max <= 5.0, "{name}: {c}");
+        // The push does not tear the skin: every frame as whole as before it.
+        let q = &s["skin_quality"];
         assert!(
-            muscles.iter().all(|(n, _)| !n.contains(part)),
-            "{part} reaches beyond 5 mm: {muscles:?}"
+            q["torn_edges"].as_u64().is_some_and(|n| n <= 3),
+            "{name}: {q}"
         );
     }
-    assert!(
-        muscles.iter().all(|(_, mm)| *mm < 30.0),
-        "a muscle reaches 30 mm outside the skin: {muscles:?}"
-    );
+    eprintln!("components outside the walking skin: {}", worst.join(", "));
 }
 
 #[test]

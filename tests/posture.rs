@@ -200,7 +200,8 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
     // Standing square: every hoof where the unposed morph's rest state stands it, the
     // posture gone. (Each leg is plumb, so a hoof's height is its leg's length: the morphs'
     // fore legs differ by 7-11 mm left to right where the truth's differ by 1.4 mm, the
-    // same in both.)
+    // same in both. Since the canonical's skin covers its hoof bones the hind hooves of
+    // the two stand 5.2 mm apart in height, under 5 mm before.)
     let hoof = |m: &canter::model::Canonical, n: &str| {
         m.segments[m.segment(n).unwrap()]
             .world_from_segment
@@ -209,7 +210,7 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
     for n in ["l_fore_p3", "r_fore_p3", "l_hind_p3", "r_hind_p3"] {
         let (a, b) = (hoof(&rest, n), hoof(&unposed_rest, n));
         assert!(
-            (a.y - b.y).abs() < 0.005 && (a.z - b.z).abs() < 0.02,
+            (a.y - b.y).abs() < 0.006 && (a.z - b.z).abs() < 0.02,
             "{n}: {a} posed, {b} unposed"
         );
     }

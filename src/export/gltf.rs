@@ -19,6 +19,7 @@
 use crate::anim::SkinWeights;
 use crate::anim::rest::RestChange;
 use crate::anim::walk::{FootSlip, Walk, WalkError, foot_slip};
+use crate::geometry::cover::{CoverOptions, cover};
 use crate::glb::Clip;
 use crate::model::Canonical;
 use crate::morph::skin::{SkinError, SkinOptions, SkinRbf};
@@ -60,8 +61,8 @@ pub struct AnimationSummary {
     pub stride_s: f64,
     /// Distance covered per stride, metres.
     pub stride_m: f64,
-    /// Median time to pose the skin for one frame (weights × feature motion, then the
-    /// mend where a bend squashes it), ms.
+    /// Median time to pose the skin for one frame (weights × feature motion, the mend
+    /// where a bend squashes it, the push over the components and the mend around it), ms.
     pub ms_per_frame: f64,
     /// Time to factorise the zones and compute the weight rows, once per model, seconds.
     pub weights_s: f64,
@@ -214,6 +215,7 @@ pub fn walk(
     // Bone and tissue vertices within 3 cm of the skin at rest: the ones a pose can bring
     // to it.
     let near = crate::model::containment::near_skin(model, 0.03);
+    let neighbours = model.skin.mesh.vertex_neighbours();
     let rigid_names: Vec<String> = model
         .bones
         .iter()
@@ -251,9 +253,8 @@ pub fn walk(
             let start = Instant::now();
             let mut skin = weights.deform(model, &world, &shapes);
             let mended = relax.mend(&check, &mut skin, &[]);
-            deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
-            // How far the components reach through the posed skin (bones and tissue
-            // near the skin at rest, every muscle as reshaped for the pose).
+            // The components that can reach the posed skin: bones and tissue near the
+            // skin at rest, every muscle as reshaped for the pose.
             let meshes: Vec<crate::geometry::TriMesh> = model
                 .bone_meshes_at(&world)
                 .into_iter()
@@ -271,11 +272,38 @@ pub fn walk(
                 .chain(muscle_names.iter().zip(&muscles))
                 .map(|(n, p)| (n.as_str(), &p[..]))
                 .collect();
+            // Where they reach through it (the flank over the barrel as the stifle swings
+            // forward, the front of a flexed fetlock), the skin is pushed out over them,
+            // then mended around what was pushed with the pushed vertices held.
+            let points: Vec<&[DVec3]> = parts.iter().map(|p| p.1).collect();
+            let covered = cover(
+                &model.skin.mesh.triangles,
+                &neighbours,
+                &mut skin,
+                &points,
+                CoverOptions::default(),
+            );
+            let pushed = check.of(&skin);
+            let quality = if covered.vertices_moved == 0 {
+                mended.quality
+            } else if pushed.torn_edges <= mended.quality.torn_edges
+                && pushed.new_folds <= mended.quality.new_folds
+            {
+                pushed
+            } else {
+                let mut held = vec![false; skin.len()];
+                for &v in &covered.seeds {
+                    held[v as usize] = true;
+                }
+                relax.mend(&check, &mut skin, &held).quality
+            };
+            deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
+            // How far the components reach through the skin as it is written.
             let o = crate::model::containment::outside_of(
                 &crate::geometry::TriMesh::new(skin.clone(), model.skin.mesh.triangles.clone()),
                 &parts,
             );
-            qualities.push(mended.quality);
+            qualities.push(quality);
             outside.vertices_beyond_limit += o.vertices_beyond_limit;
             for r in &o.beyond_limit {
                 match outside
