@@ -305,10 +305,9 @@ impl Walk {
             }
             let step = if w > 0.0 { v / w } else { DVec3::ZERO };
             let prev = out[i];
-            // Forward only: the planted hooves drift across as the pelvis rolls, and
-            // carrying the body after them swung it ±20 cm from side to side (a horse's
-            // sways a few cm), landing both hinds on one line. The limbs hold the hooves
-            // across instead ([`Walk::sideways`]).
+            // Forward only: the planted hooves drift across as the pelvis rolls, and the
+            // body does not follow them; the limbs hold the hooves across in their
+            // tracks instead ([`Walk::sideways`]).
             out[i + 1] = Carry::new(prev.x, 0.0, prev.z + step.z, 0.0);
         }
         for (i, o) in out.iter_mut().enumerate() {
