@@ -55,6 +55,86 @@ pub enum GlbError {
     /// A referenced accessor or buffer range is missing or the wrong shape.
     #[error("malformed model data: {0}")]
     Data(String),
+    /// The file was written with some layers left out, which canter cannot read back.
+    #[error(
+        "this file holds only the layers {0} (written with --layers): canter reads back only \
+         files with every layer; write the model again without --layers"
+    )]
+    Layers(String),
+}
+
+/// Which layers a file carries besides the skin (and the segment nodes, its joints).
+/// canter reads back only files with every layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layers {
+    /// One mesh per bone, on its segment's node.
+    pub bones: bool,
+    /// One mesh per muscle, on the node of the attachment it rides.
+    pub muscles: bool,
+    /// The tissue ellipsoids, on their segments' nodes.
+    pub tissue: bool,
+    /// One empty node per marker, under a `markers` node.
+    pub markers: bool,
+}
+
+impl Default for Layers {
+    fn default() -> Self {
+        Layers::ALL
+    }
+}
+
+impl Layers {
+    /// Every layer: what canter writes unless told otherwise, and the only files it reads.
+    pub const ALL: Layers = Layers {
+        bones: true,
+        muscles: true,
+        tissue: true,
+        markers: true,
+    };
+
+    /// The layer names a `--layers` list takes.
+    pub const NAMES: [&'static str; 5] = ["skin", "bones", "muscles", "tissue", "markers"];
+
+    /// Parses `all` or a comma-separated list of [`Layers::NAMES`] (the skin is always
+    /// written, named or not).
+    pub fn parse(list: &str) -> Result<Layers, String> {
+        if list.trim() == "all" {
+            return Ok(Layers::ALL);
+        }
+        let mut l = Layers {
+            bones: false,
+            muscles: false,
+            tissue: false,
+            markers: false,
+        };
+        for name in list.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+            match name {
+                "skin" => {}
+                "bones" => l.bones = true,
+                "muscles" => l.muscles = true,
+                "tissue" => l.tissue = true,
+                "markers" => l.markers = true,
+                other => {
+                    return Err(format!(
+                        "unknown layer `{other}`: the file's layers are all or a list of {}",
+                        Layers::NAMES.join(", ")
+                    ));
+                }
+            }
+        }
+        Ok(l)
+    }
+
+    /// The names of the layers carried, the skin first.
+    pub fn names(&self) -> Vec<&'static str> {
+        let on = [true, self.bones, self.muscles, self.tissue, self.markers];
+        Layers::NAMES
+            .iter()
+            .zip(on)
+            .filter(|(_, on)| *on)
+            .map(|(n, _)| *n)
+            .collect()
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -78,6 +158,9 @@ struct Meta {
     #[serde(default)]
     morph: crate::morph::MorphRules,
     skin_mesh: Option<usize>,
+    /// The layers written, when not all of them (`--layers`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    layers: Vec<String>,
 }
 
 #[derive(Serialize)]
@@ -772,6 +855,16 @@ pub fn write(model: &Canonical) -> Result<Vec<u8>, GlbError> {
 /// Encodes `model` with `clip` (if any) as GLB bytes; [`read`] reads the model back in
 /// its rest pose.
 pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, GlbError> {
+    write_layers(model, clip, Layers::ALL)
+}
+
+/// [`write_with`] carrying only `layers` besides the skin: a lighter file for a viewer
+/// that should show the horse alone. [`read`] refuses such a file.
+pub fn write_layers(
+    model: &Canonical,
+    clip: Option<&Clip>,
+    layers: Layers,
+) -> Result<Vec<u8>, GlbError> {
     if let Some(c) = clip {
         check_clip(model, c)?;
     }
@@ -847,7 +940,7 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     // Bones, then segments (nodes pushed in segment order so indices are predictable).
     let mut bone_refs = Vec::new();
     let mut bone_mesh_of = vec![None; model.segments.len()];
-    for b in &model.bones {
+    for b in model.bones.iter().filter(|_| layers.bones) {
         let m = w.mesh(&format!("bone:{}", b.name), &b.mesh, bone_m, vec![]);
         bone_mesh_of[b.segment] = Some(m);
         bone_refs.push(BoneRef {
@@ -857,7 +950,9 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         });
     }
     let sphere = crate::geometry::shapes::ellipsoid(DVec3::ZERO, DVec3::ONE, 24, 12);
-    let unit = w.mesh("tissue:unit_sphere", &sphere, tissue_m, vec![]);
+    let unit = layers
+        .tissue
+        .then(|| w.mesh("tissue:unit_sphere", &sphere, tissue_m, vec![]));
 
     let mut nodes: Vec<json::Node> = Vec::new();
     let mut children: Vec<Vec<u32>> = vec![Vec::new(); model.segments.len()];
@@ -874,10 +969,10 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     }
     let mut extra_nodes: Vec<json::Node> = Vec::new();
     let base_extra = first_segment_node + model.segments.len() as u32;
-    for t in &model.tissues {
+    for t in model.tissues.iter().filter(|_| unit.is_some()) {
         let mut n = node(format!("tissue:{}", t.name));
         trs(&mut n, t.center, t.rotation, Some(t.radii));
-        n.mesh = Some(unit);
+        n.mesh = unit;
         children[t.segment].push(base_extra + extra_nodes.len() as u32);
         extra_nodes.push(n);
     }
@@ -885,12 +980,12 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     // frame): the one that leaves the fewest vertices to its morph targets, which hold how
     // a muscle spanning a joint leaves that segment in each frame.
     let mut muscle_nodes = Vec::new();
-    for (mi, (m, mesh)) in model
-        .muscles
-        .iter()
-        .zip(model.muscle_meshes_world())
-        .enumerate()
-    {
+    let muscle_meshes = if layers.muscles {
+        model.muscle_meshes_world()
+    } else {
+        Vec::new()
+    };
+    for (mi, (m, mesh)) in model.muscles.iter().zip(muscle_meshes).enumerate() {
         let mut carriers: Vec<usize> = m.attachments.iter().map(|a| a.segment).collect();
         carriers.dedup();
         let mut best: Option<(usize, usize, TriMesh, Vec<Residual>)> = None;
@@ -936,7 +1031,7 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         extra_nodes.push(n);
     }
     let mut marker_nodes = Vec::new();
-    for m in &model.markers {
+    for m in model.markers.iter().filter(|_| layers.markers) {
         let mut n = node(format!("marker:{}", m.id));
         n.translation = Some(v32(m.position));
         marker_nodes.push(base_extra + extra_nodes.len() as u32);
@@ -947,10 +1042,12 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         base_extra + extra_nodes.len() as u32 - 1
     });
     let marker_node_ids = marker_nodes.clone();
-    let mut markers_group = node("markers".into());
-    markers_group.children = Some(marker_nodes.into_iter().map(json::Index::new).collect());
-    let markers_idx = base_extra + extra_nodes.len() as u32;
-    extra_nodes.push(markers_group);
+    let markers_idx = layers.markers.then(|| {
+        let mut group = node("markers".into());
+        group.children = Some(marker_nodes.into_iter().map(json::Index::new).collect());
+        extra_nodes.push(group);
+        base_extra + extra_nodes.len() as u32 - 1
+    });
 
     for (n, c) in nodes.iter_mut().zip(&children) {
         if !c.is_empty() {
@@ -973,7 +1070,7 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         top_children.extend(skin_idx);
     }
     top_children.extend(roots);
-    top_children.push(markers_idx);
+    top_children.extend(markers_idx);
     top.children = Some(top_children.into_iter().map(json::Index::new).collect());
     w.root.nodes.push(top);
     w.root.nodes.extend(nodes);
@@ -1044,6 +1141,11 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
         zones: model.zones.clone(),
         morph: model.morph.clone(),
         skin_mesh: skin_mesh.map(|m| m.value()),
+        layers: if layers == Layers::ALL {
+            Vec::new()
+        } else {
+            layers.names().iter().map(|n| n.to_string()).collect()
+        },
     };
     let extras = serde_json::value::to_raw_value(&Extras { canter: &meta })?;
     w.root.extras = Some(extras);
@@ -1439,6 +1541,9 @@ pub fn read(bytes: &[u8]) -> Result<Canonical, GlbError> {
     let meta = serde_json::from_str::<ExtrasIn<Meta>>(raw.get())?
         .canter
         .ok_or(GlbError::NotCanter)?;
+    if !meta.layers.is_empty() {
+        return Err(GlbError::Layers(meta.layers.join(", ")));
+    }
     let (mesh, zone) = match meta.skin_mesh {
         Some(index) => {
             let (mesh, extra) = read_mesh(doc, blob, index)?;
@@ -1640,5 +1745,43 @@ mod tests {
             Err(GlbError::Version { found }) => assert_ne!(found, FORMAT),
             other => panic!("expected a version error, got {other:?}"),
         }
+    }
+
+    #[test]
+    fn a_layer_list_parses_and_names_what_it_keeps() {
+        assert_eq!(Layers::parse("all"), Ok(Layers::ALL));
+        assert_eq!(
+            Layers::parse("skin,bones,muscles,tissue,markers"),
+            Ok(Layers::ALL)
+        );
+        let skin = Layers::parse("skin").expect("skin");
+        assert_eq!(skin.names(), ["skin"]);
+        assert_eq!(Layers::parse(""), Ok(skin));
+        let bones = Layers::parse(" bones , skin").expect("bones");
+        assert_eq!(bones.names(), ["skin", "bones"]);
+        let e = Layers::parse("skin,bone").expect_err("a typo");
+        assert!(e.contains("`bone`") && e.contains("tissue"), "{e}");
+    }
+
+    #[test]
+    fn a_file_of_the_skin_alone_has_no_component_and_is_not_read_back() {
+        let m = test_canonical();
+        let all = write(m).expect("all");
+        let skin = write_layers(m, None, Layers::parse("skin").expect("skin")).expect("skin");
+        assert!(skin.len() < all.len());
+        let doc = gltf::Gltf::from_slice(&skin).expect("gltf").document;
+        let names: Vec<&str> = doc.nodes().filter_map(|n| n.name()).collect();
+        assert!(names.contains(&"skin"));
+        assert!(names.iter().any(|n| n.starts_with("segment:")));
+        for prefix in ["muscle:", "tissue:", "marker:", "markers"] {
+            assert!(!names.iter().any(|n| n.starts_with(prefix)), "{prefix}");
+        }
+        assert_eq!(doc.meshes().count(), 1, "the skin's mesh alone");
+        match read(&skin) {
+            Err(GlbError::Layers(kept)) => assert_eq!(kept, "skin"),
+            other => panic!("expected a layers error, got {:?}", other.map(|_| ())),
+        }
+        // Every layer is the default and reads back.
+        read(&all).expect("every layer");
     }
 }

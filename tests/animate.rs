@@ -165,7 +165,8 @@ fn the_file_plays_the_walk_canter_computed() {
     let (rest, _) = canter::export::gltf::normalised(&model, canonical()).expect("rest state");
     let options = canter::morph::skin::SkinOptions::paper(&rest);
     let anim = canter::export::gltf::walk(&rest, options, 2, 24.0).expect("walk");
-    let bytes = canter::export::gltf::glb(&rest, Some(&anim)).expect("glb");
+    let bytes =
+        canter::export::gltf::glb(&rest, Some(&anim), canter::glb::Layers::ALL).expect("glb");
     let file = crate::gltf_eval::Gltf::parse(&bytes);
     let clip = &anim.clip;
     let skin = file.node_named("skin");
@@ -269,6 +270,89 @@ fn nothing_pokes_through_the_skin_in_any_frame_of_any_walk() {
         );
     }
     eprintln!("components outside the walking skin: {}", worst.join(", "));
+}
+
+/// A viewer's lighter file: `--layers skin` leaves the components and markers out of a
+/// walk and of an export, and the files still validate; canter refuses to read them back
+/// and says why.
+#[test]
+fn the_skin_alone_is_a_valid_walk_and_export_that_canter_does_not_read_back() {
+    let tmp = tempdir();
+    let model = root().join("canonical/horse.glb");
+    let model = model.to_str().expect("utf8");
+    let o = canter(
+        tmp.path(),
+        &[
+            "animate", model, "--cycles", "1", "--fps", "10", "--layers", "skin", "--out",
+            "walk.glb",
+        ],
+    );
+    assert!(o.status.success(), "animate: {}", stderr(&o));
+    let o = canter(
+        tmp.path(),
+        &[
+            "export",
+            model,
+            "--format",
+            "gltf",
+            "--layers",
+            "skin,bones",
+            "--out",
+            "h.glb",
+        ],
+    );
+    assert!(o.status.success(), "export: {}", stderr(&o));
+    for (file, kept) in [("walk.glb", vec!["skin"]), ("h.glb", vec!["skin", "bone:"])] {
+        let path = tmp.path().join(file);
+        assert_valid(&path);
+        let doc = gltf::Gltf::from_slice(&std::fs::read(&path).expect("glb")).map(|g| g.document);
+        // The walk requires KHR_mesh_quantization, which the gltf crate refuses: read
+        // the mesh names from the JSON chunk instead.
+        let names: Vec<String> = match doc {
+            Ok(d) => d
+                .meshes()
+                .filter_map(|m| m.name().map(String::from))
+                .collect(),
+            Err(_) => glb_json(&path)["meshes"]
+                .as_array()
+                .expect("meshes")
+                .iter()
+                .filter_map(|m| m["name"].as_str().map(String::from))
+                .collect(),
+        };
+        for prefix in ["skin", "bone:", "muscle:", "tissue:"] {
+            assert_eq!(
+                names.iter().any(|n| n.starts_with(prefix)),
+                kept.contains(&prefix),
+                "{file}: {prefix} in {names:?}"
+            );
+        }
+        let o = canter(
+            tmp.path(),
+            &["export", file, "--format", "obj", "--out", "x.obj"],
+        );
+        assert!(!o.status.success(), "{file} read back");
+        assert!(stderr(&o).contains("--layers"), "{}", stderr(&o));
+    }
+    let o = canter(
+        tmp.path(),
+        &[
+            "export", model, "--format", "gltf", "--layers", "bone", "--out", "x.glb",
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("unknown layer `bone`"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// The JSON chunk of a GLB file.
+fn glb_json(path: &Path) -> Value {
+    let bytes = std::fs::read(path).expect("glb");
+    let len = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+    serde_json::from_slice(&bytes[20..20 + len]).expect("json chunk")
 }
 
 #[test]

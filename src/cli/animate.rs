@@ -40,6 +40,11 @@ pub struct AnimateArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// The layers the file carries: `all`, or a comma-separated list of skin, bones,
+    /// muscles, tissue and markers (the skin always). canter reads back only files with
+    /// every layer.
+    #[arg(long, default_value = "all")]
+    pub layers: String,
 }
 
 /// Runs `canter animate`.
@@ -57,6 +62,8 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     if !(1..=100).contains(&args.cycles) {
         anyhow::bail!("--cycles {}: give 1 to 100 strides", args.cycles);
     }
+    let layers = crate::glb::Layers::parse(&args.layers)
+        .map_err(|e| anyhow::anyhow!("--layers {}: {e}", args.layers))?;
     let model = paths::load_model(&args.model)?;
     let options = SkinOptions::paper(&model);
     let cannot = || format!("cannot animate {}", args.model.display());
@@ -71,7 +78,7 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let mut animation =
         crate::export::gltf::walk(&model, options, args.cycles, args.fps).with_context(cannot)?;
     animation.summary.rest = rest;
-    let bytes = crate::export::gltf::glb(&model, Some(&animation))
+    let bytes = crate::export::gltf::glb(&model, Some(&animation), layers)
         .with_context(|| format!("cannot encode {}", args.out.display()))?;
     paths::write_atomic(&args.out, &bytes)?;
     if let Some(png) = &args.render {

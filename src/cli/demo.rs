@@ -156,6 +156,7 @@ pub fn run(a: &DemoArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         canonical: a.model.clone(),
         no_normalise: false,
         json: false,
+        layers: "all".into(),
     };
     super::animate::run(&walk, out)?;
     writeln!(

@@ -18,6 +18,11 @@ pub struct ExportArgs {
     /// The file to write; `-` for standard output.
     #[arg(long)]
     pub out: PathBuf,
+    /// gltf only: the layers the file carries, `all` or a comma-separated list of skin,
+    /// bones, muscles, tissue and markers (the skin always). canter reads back only files
+    /// with every layer.
+    #[arg(long, default_value = "all")]
+    pub layers: String,
 }
 
 /// The export formats, as `--format` spells them.
@@ -32,6 +37,11 @@ pub fn run(args: &ExportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             FORMATS.join(", ")
         );
     }
+    let layers = crate::glb::Layers::parse(&args.layers)
+        .map_err(|e| anyhow::anyhow!("--layers {}: {e}", args.layers))?;
+    if format != "gltf" && layers != crate::glb::Layers::ALL {
+        anyhow::bail!("--layers is for --format gltf; {format} carries every layer");
+    }
     let model = paths::load_model(&args.model)?;
     let components = format!(
         "{} skin vertices, {} bones, {} muscles, {} tissues",
@@ -42,7 +52,7 @@ pub fn run(args: &ExportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     );
     let (bytes, summary) = match format {
         "gltf" => (
-            crate::export::gltf::glb(&model, None)
+            crate::export::gltf::glb(&model, None, layers)
                 .with_context(|| format!("cannot encode {}", args.out.display()))?,
             components,
         ),

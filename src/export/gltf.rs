@@ -427,7 +427,15 @@ pub fn walk(
     })
 }
 
-/// The GLB of `model` with `animation` (or at rest without one).
-pub fn glb(model: &Canonical, animation: Option<&Animation>) -> Result<Vec<u8>, AnimateError> {
-    Ok(crate::glb::write_with(model, animation.map(|a| &a.clip))?)
+/// The GLB of `model` with `animation` (or at rest without one), carrying `layers`.
+pub fn glb(
+    model: &Canonical,
+    animation: Option<&Animation>,
+    layers: crate::glb::Layers,
+) -> Result<Vec<u8>, AnimateError> {
+    Ok(crate::glb::write_layers(
+        model,
+        animation.map(|a| &a.clip),
+        layers,
+    )?)
 }
