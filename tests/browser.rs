@@ -259,21 +259,24 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     let port = serve(d);
     let profile = d.join("chromium-profile");
 
-    // The limits on component pixels are what shows today (canonical 6: a fleck at the
-    // elbow; this morph 17; its walk up to 276, nearly all of it the barrel and belly
-    // tissue at the flank while a hind leg swings forward; the lower-leg muscles showed up
-    // to 144 before they were anchored along their bones): they hold the line until the
-    // components stay inside the skin in every frame, when they become 0.
+    // The limits on component pixels are what shows today: the canonical none (6, a fleck
+    // at the elbow, before its skin was pushed out over its components); this morph 6 (17
+    // before); its walk up to 64, tissue at the flank fold and muscles (276 before the
+    // walk's skin was pushed out over the components, and 144 more from the lower-leg
+    // muscles before they were anchored along their bones). canter measures this walk's
+    // components inside its skin (`components_outside_mm.max` 0) but looks only at the
+    // tissue within 3 cm of the skin at rest, and the flank fold's skin slides over deeper
+    // tissue; the limits hold the line until it is 0.
     let canonical_report = view(&browser, port, &profile, "horse.glb");
-    check_file(&canonical_report, canonical(), "horse.glb", 12);
+    check_file(&canonical_report, canonical(), "horse.glb", 0);
     assert_eq!(canonical_report["animations"], serde_json::json!([]));
 
     let model = canter::glb::read(&std::fs::read(&morphed).expect("morphed")).expect("model");
     let morph_report = view(&browser, port, &profile, "morphed.glb");
-    check_file(&morph_report, &model, "morphed.glb", 40);
+    check_file(&morph_report, &model, "morphed.glb", 8);
 
     let walk = view(&browser, port, &profile, "walk.glb");
-    check_file(&walk, &model, "walk.glb", 300);
+    check_file(&walk, &model, "walk.glb", 72);
     // The clip three.js plays is the walk canter wrote: its name and length, the skin
     // skinned with one morph target per frame of a stride.
     let clips = walk["animations"].as_array().expect("animations");
