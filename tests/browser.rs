@@ -264,9 +264,8 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     // before); its walk up to 64, tissue at the flank fold and muscles (276 before the
     // walk's skin was pushed out over the components, and 144 more from the lower-leg
     // muscles before they were anchored along their bones). canter measures this walk's
-    // components inside its skin (`components_outside_mm.max` 0) but looks only at the
-    // tissue within 3 cm of the skin at rest, and the flank fold's skin slides over deeper
-    // tissue; the limits hold the line until it is 0.
+    // components inside its skin (`components_outside_mm.max` 0), so what three.js shows
+    // is not explained yet (docs/animation.md); the limits hold the line until it is 0.
     let canonical_report = view(&browser, port, &profile, "horse.glb");
     check_file(&canonical_report, canonical(), "horse.glb", 0);
     assert_eq!(canonical_report["animations"], serde_json::json!([]));
