@@ -283,19 +283,24 @@ pub fn walk(
                 &points,
                 CoverOptions::default(),
             );
-            let pushed = check.of(&skin);
-            let quality = if covered.vertices_moved == 0 {
-                mended.quality
-            } else if pushed.torn_edges <= mended.quality.torn_edges
-                && pushed.new_folds <= mended.quality.new_folds
-            {
-                pushed
-            } else {
-                let mut held = vec![false; skin.len()];
-                for &v in &covered.seeds {
-                    held[v as usize] = true;
+            // Judged again only when something moved, and mended again only when the
+            // push left it less whole than the mend had.
+            let pushed = (covered.vertices_moved > 0).then(|| check.of(&skin));
+            let quality = match pushed {
+                None => mended.quality,
+                Some(q)
+                    if q.torn_edges <= mended.quality.torn_edges
+                        && q.new_folds <= mended.quality.new_folds =>
+                {
+                    q
                 }
-                relax.mend(&check, &mut skin, &held).quality
+                Some(_) => {
+                    let mut held = vec![false; skin.len()];
+                    for &v in &covered.seeds {
+                        held[v as usize] = true;
+                    }
+                    relax.mend(&check, &mut skin, &held).quality
+                }
             };
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
             // How far the components reach through the skin as it is written.
