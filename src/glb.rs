@@ -195,12 +195,56 @@ pub const POSITION_TOLERANCE: f64 = 2e-3;
 /// normals, about 8.6°).
 pub const NORMAL_TOLERANCE: f64 = 0.15;
 
+/// ...and keeps every vertex whose left-out displacement would draw the surface more than
+/// this far to the wrong side, metres: the skin inward, a component outward. The walk's
+/// skin stands 1 mm over the components, so a left-out 2 mm would show them through it.
+pub const SIDE_TOLERANCE: f64 = 2.5e-4;
+
+/// Which way a mesh must not be drawn by a left-out displacement: the skin not inside
+/// where it is computed (at the vertices near a component), a component not outside.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Keep<'a> {
+    /// The skin: none of these vertices (increasing) drawn inward.
+    Outside(&'a [u32]),
+    /// A component under the skin: no vertex drawn outward.
+    Inside,
+}
+
+impl Keep<'_> {
+    /// Whether leaving out displacement `d` at vertex `v`, whose normal is `n`, draws it
+    /// to the side it must not be on.
+    fn crosses(self, v: usize, d: DVec3, n: DVec3) -> bool {
+        let along = d.dot(n);
+        match self {
+            Keep::Outside(close) => {
+                along > SIDE_TOLERANCE && close.binary_search(&(v as u32)).is_ok()
+            }
+            Keep::Inside => along < -SIDE_TOLERANCE,
+        }
+    }
+
+    /// The vertices a residual target keeps ([`over`], and those [`Keep::crosses`] picks):
+    /// position displacements `dp`, normal displacements `dn` from the rest `normals`.
+    fn moved(self, dp: &[DVec3], dn: &[DVec3], normals: &[DVec3]) -> Vec<u32> {
+        over_or(dp, POSITION_TOLERANCE, |v| {
+            let rest = normals.get(v).copied().unwrap_or_default();
+            let n = (rest + dn.get(v).copied().unwrap_or_default()).normalize_or_zero();
+            self.crosses(v, dp[v], n)
+        })
+    }
+}
+
 /// The vertices whose displacement in `d` exceeds `tolerance`, increasing; at least the
 /// largest one (a sparse accessor has one entry or more, and the gltf crate wants every
 /// accessor to have data).
 fn over(d: &[DVec3], tolerance: f64) -> Vec<u32> {
+    over_or(d, tolerance, |_| false)
+}
+
+/// [`over`], also keeping the vertices `keep` picks.
+fn over_or(d: &[DVec3], tolerance: f64, keep: impl Fn(usize) -> bool) -> Vec<u32> {
     let kept: Vec<u32> = (0..d.len() as u32)
-        .filter(|&v| d[v as usize].length() > tolerance)
+        .filter(|&v| d[v as usize].length() > tolerance || keep(v as usize))
         .collect();
     if !kept.is_empty() || d.is_empty() {
         return kept;
@@ -493,10 +537,18 @@ impl Writer {
     /// more than [`POSITION_TOLERANCE`] or whose normal turns by more than
     /// [`NORMAL_TOLERANCE`], positions as normalised shorts (30 µm steps within ±1 m; floats
     /// beyond) and normals as normalised bytes (KHR_mesh_quantization), stored sparse.
-    fn residual_target(&mut self, dp: &[DVec3], dn: &[DVec3]) -> json::mesh::MorphTarget {
+    /// A vertex that leaving out would draw to the wrong side of its normal `normals`
+    /// (`keep`, [`SIDE_TOLERANCE`]) is kept however little it moves.
+    fn residual_target(
+        &mut self,
+        dp: &[DVec3],
+        dn: &[DVec3],
+        normals: &[DVec3],
+        keep: Keep,
+    ) -> json::mesh::MorphTarget {
         use json::accessor::{ComponentType, Type};
         let count = dp.len();
-        let kept = over(dp, POSITION_TOLERANCE);
+        let kept = keep.moved(dp, dn, normals);
         let reach = kept
             .iter()
             .map(|&v| dp[v as usize].abs().max_element())
@@ -668,13 +720,16 @@ impl Writer {
         material: json::Index<json::Material>,
         extra: Vec<(&str, json::Index<json::Accessor>)>,
     ) -> json::Index<json::Mesh> {
-        self.mesh_with_targets(name, mesh, material, extra, None, &[])
+        self.mesh_with_targets(name, mesh, material, extra, None, &[], None)
     }
 
     /// A mesh with one morph target per entry of `residuals` (position and normal
     /// displacements from the rest mesh, before any skinning), and `skinned` joints and
     /// weights if given. Targets that move nothing are still written (they keep the frame
-    /// numbering), as accessors of zeros.
+    /// numbering), as accessors of zeros. `close`, per target, lists the vertices of a
+    /// skin that must not be drawn inward ([`Keep::Outside`]); without it the mesh is a
+    /// component, not to be drawn outward.
+    #[allow(clippy::too_many_arguments)]
     fn mesh_with_targets(
         &mut self,
         name: &str,
@@ -683,11 +738,19 @@ impl Writer {
         extra: Vec<(&str, json::Index<json::Accessor>)>,
         skinned: Option<&Binding>,
         residuals: &[Residual],
+        close: Option<&[Vec<u32>]>,
     ) -> json::Index<json::Mesh> {
         let rest_normals = mesh.vertex_normals();
         let morph: Vec<json::mesh::MorphTarget> = residuals
             .iter()
-            .map(|r| self.residual_target(&r.positions, &r.normals))
+            .enumerate()
+            .map(|(t, r)| {
+                let keep = match close {
+                    Some(c) => Keep::Outside(c.get(t).map_or(&[], |v| &v[..])),
+                    None => Keep::Inside,
+                };
+                self.residual_target(&r.positions, &r.normals, &rest_normals, keep)
+            })
             .collect();
         let weights = (!morph.is_empty()).then(|| vec![0.0; morph.len()]);
         // Target names by the convention Blender and three.js read (mesh extras).
@@ -805,6 +868,9 @@ pub struct Clip {
     pub target_of_key: Vec<usize>,
     /// Per target: skin vertex positions in the top node's frame.
     pub skin: Vec<Vec<DVec3>>,
+    /// Per target: the skin vertices (increasing) so near a component that the file keeps
+    /// their displacement however small where leaving it out would draw them inward.
+    pub skin_close: Vec<Vec<u32>>,
     /// Per target, per muscle: the muscle mesh's vertex positions, top node's frame.
     pub muscles: Vec<Vec<Vec<DVec3>>>,
     /// Per key: each marker's position in the top node's frame.
@@ -930,6 +996,7 @@ pub fn write_layers(
             vec![("_ZONE", za), ("_FEATURE", fa)],
             skin_binding.as_ref(),
             &residuals,
+            clip.map(|c| &c.skin_close[..]),
         )
     });
     let skin_node = skin_mesh.map(|m| json::Node {
@@ -991,15 +1058,18 @@ pub fn write_layers(
         let mut best: Option<(usize, usize, TriMesh, Vec<Residual>)> = None;
         for &carrier in &carriers {
             let (local, residuals) = muscle_on(&mesh, mi, carrier, &rest_world, &globals, clip);
+            let normals = local.vertex_normals();
             let left: usize = residuals
                 .iter()
                 .map(|r| {
-                    let moved = r
-                        .positions
-                        .iter()
-                        .filter(|d| d.length() > POSITION_TOLERANCE);
+                    let moved = Keep::Inside.moved(&r.positions, &r.normals, &normals);
                     let turned = r.normals.iter().filter(|d| d.length() > NORMAL_TOLERANCE);
-                    moved.count() + turned.count()
+                    // `moved` holds one vertex even when nothing moves.
+                    let moved = moved
+                        .iter()
+                        .filter(|&&v| r.positions[v as usize].length() > SIDE_TOLERANCE)
+                        .count();
+                    moved + turned.count()
                 })
                 .sum();
             if best.as_ref().is_none_or(|b| left < b.1) {
@@ -1018,6 +1088,7 @@ pub fn write_layers(
             vec![],
             None,
             &residuals,
+            None,
         );
         let mut n = node(format!("muscle:{}", m.name));
         n.mesh = Some(mesh_i);
@@ -1679,6 +1750,7 @@ mod tests {
             segments: vec![rest.clone(); 2],
             target_of_key: vec![0, 0],
             skin: vec![model.skin.mesh.positions.clone()],
+            skin_close: Vec::new(),
             muscles: Vec::new(),
             markers: vec![markers; 2],
             skin_binding: Binding::default(),
@@ -1726,6 +1798,22 @@ mod tests {
         let still = vec![DVec3::ZERO, DVec3::splat(1e-5), DVec3::ZERO];
         assert_eq!(over(&still, POSITION_TOLERANCE), [1]);
         assert!(over(&[], POSITION_TOLERANCE).is_empty());
+    }
+
+    #[test]
+    fn a_sparse_target_keeps_small_moves_that_would_draw_a_surface_to_its_wrong_side() {
+        // Three vertices each 1 mm out along +y (their normal), one 1 mm in, one sideways.
+        let up = DVec3::Y * 1e-3;
+        let dp = vec![up, up, up, -up, DVec3::X * 1e-3];
+        let dn = vec![DVec3::ZERO; 5];
+        let normals = vec![DVec3::Y; 5];
+        // The skin leaves out the outward moves only where a component is near (0 and 2).
+        assert_eq!(Keep::Outside(&[0, 2, 3]).moved(&dp, &dn, &normals), [0, 2]);
+        // A component keeps every inward move (left out, it would stand out of place).
+        assert_eq!(Keep::Inside.moved(&dp, &dn, &normals), [3]);
+        // Beyond the tolerance everything is kept either way.
+        let far: Vec<DVec3> = dp.iter().map(|d| *d * 3.0).collect();
+        assert_eq!(Keep::Inside.moved(&far, &dn, &normals).len(), 5);
     }
 
     /// Regression: a model file of an older layout failed with "unknown field" instead of

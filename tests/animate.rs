@@ -178,12 +178,27 @@ fn the_file_plays_the_walk_canter_computed() {
     let limit = canter::glb::POSITION_TOLERANCE + 1e-4;
     let mut skin_errors = Vec::new();
     let mut muscle_worst: f64 = 0.0;
+    // Where a component comes near, the file draws no skin vertex inward of canter's
+    // (it left out up to 2 mm there before, and the components showed through).
+    let mut sunk: f64 = 0.0;
+    let mut close = 0;
     for key in 0..clip.times.len() {
         let target = clip.target_of_key[key];
         let shift = clip.travel[key];
         let played = file.posed(skin, key);
         for (p, q) in played.iter().zip(&clip.skin[target]) {
             skin_errors.push(p.distance(*q + shift));
+        }
+        let normals = canter::geometry::TriMesh::new(
+            clip.skin[target].clone(),
+            rest.skin.mesh.triangles.clone(),
+        )
+        .vertex_normals();
+        for &v in &clip.skin_close[target] {
+            let v = v as usize;
+            let inward = -(played[v] - (clip.skin[target][v] + shift)).dot(normals[v]);
+            sunk = sunk.max(inward);
+            close += 1;
         }
         for (mi, &node) in muscles.iter().enumerate() {
             let played = file.posed(node, key);
@@ -207,6 +222,16 @@ fn the_file_plays_the_walk_canter_computed() {
         "the skin is played {worst} m from canter's walk"
     );
     assert!(median < 5e-4, "median {median} m");
+    eprintln!(
+        "skin near components as played: at most {:.3} mm inward over {close} vertex-frames",
+        sunk * 1e3
+    );
+    assert!(close > 0, "no skin vertex near a component in any frame");
+    // The components stand 1 mm under the skin; half of that is the most it may lose.
+    assert!(
+        sunk < 5e-4,
+        "the file draws the skin {sunk} m inward of canter's where a component is near"
+    );
     assert!(
         muscle_worst < limit,
         "a muscle is played {muscle_worst} m off"

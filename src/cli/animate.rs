@@ -148,19 +148,23 @@ fn print_summary(
         "  skin: worst frame {} of the stride has {} torn edges and {} new folds (largest edge ratio {:.1})",
         q.frame, q.torn_edges, q.new_folds, q.max_edge_ratio
     )?;
-    let o = &s.components_outside_mm;
-    let worst = crate::model::containment::ComponentsOutside {
-        max_mm: o.max,
-        component: o.component.clone(),
-        vertices_beyond_limit: o.vertices_beyond_limit,
-        beyond_limit: Vec::new(),
-    };
-    writeln!(
-        out,
-        "  components outside the skin: {} in frame {} (vertices counted over the stride's frames)",
-        worst.describe(),
-        o.frame
-    )?;
+    for (what, o) in [
+        ("components outside the skin", &s.components_outside_mm),
+        ("skin dipping into components", &s.skin_into_components_mm),
+    ] {
+        let worst = crate::model::containment::ComponentsOutside {
+            max_mm: o.max,
+            component: o.component.clone(),
+            vertices_beyond_limit: o.vertices_beyond_limit,
+            beyond_limit: Vec::new(),
+        };
+        writeln!(
+            out,
+            "  {what}: {} in frame {} (vertices counted over the stride's frames)",
+            worst.describe(),
+            o.frame
+        )?;
+    }
     Ok(())
 }
 

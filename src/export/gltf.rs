@@ -88,6 +88,10 @@ pub struct AnimationSummary {
     /// The frame of the stride where a component reaches farthest outside the skin
     /// ([`crate::model::containment`]).
     pub components_outside_mm: OutsideFrame,
+    /// The same from the skin's side: how deep a skin vertex on the outer envelope dips
+    /// into a component, where the skin creases across one between its vertices (the inner
+    /// thigh sweeping through the belly tissue as a hind leg swings).
+    pub skin_into_components_mm: OutsideFrame,
 }
 
 /// The frame of a stride whose components reach farthest through the skin.
@@ -104,6 +108,36 @@ pub struct OutsideFrame {
     /// Every component that reaches beyond the limit in some frame: how far at most and
     /// in which frame, farthest first.
     pub beyond_limit: Vec<ComponentFrame>,
+}
+
+impl OutsideFrame {
+    /// Takes in frame `k`'s measure.
+    fn add(&mut self, k: usize, o: crate::model::containment::ComponentsOutside) {
+        self.vertices_beyond_limit += o.vertices_beyond_limit;
+        for r in &o.beyond_limit {
+            match self
+                .beyond_limit
+                .iter_mut()
+                .find(|c| c.component == r.component)
+            {
+                Some(c) if c.max_mm >= r.max_mm => {}
+                Some(c) => {
+                    c.max_mm = r.max_mm;
+                    c.frame = k;
+                }
+                None => self.beyond_limit.push(ComponentFrame {
+                    component: r.component.clone(),
+                    max_mm: r.max_mm,
+                    frame: k,
+                }),
+            }
+        }
+        if o.max_mm > self.max || k == 0 {
+            self.max = o.max_mm;
+            self.frame = k;
+            self.component = o.component;
+        }
+    }
 }
 
 /// How far one component reaches outside the skin over a stride.
@@ -151,6 +185,14 @@ impl Animation {
         Some(crate::anim::baked(model, &f.pose.world(model), skin))
     }
 }
+
+/// Skin dipping deeper than this into a component is not pushed out, metres: where the
+/// inner thigh sweeps through the belly tissue a push along its normal only tears it.
+const DIP_PUSH_M: f64 = 0.01;
+
+/// Skin vertices this near a component in a frame keep their exact place in the file,
+/// metres: the file's leave-out tolerance and then some.
+const CLOSE_M: f64 = 3e-3;
 
 /// Segments a skin vertex's joint weights are chosen from: those with the largest shares
 /// of its motion.
@@ -212,9 +254,7 @@ pub fn walk(
     let relax = crate::morph::skin_relax::SkinRelax::new(&model.skin.mesh);
     let mut qualities = Vec::with_capacity(per);
     let mut outside = OutsideFrame::default();
-    // Bone and tissue vertices within 3 cm of the skin at rest: the ones a pose can bring
-    // to it.
-    let near = crate::model::containment::near_skin(model, 0.03);
+    let mut inside = OutsideFrame::default();
     let neighbours = model.skin.mesh.vertex_neighbours();
     let rigid_names: Vec<String> = model
         .bones
@@ -253,35 +293,53 @@ pub fn walk(
             let start = Instant::now();
             let mut skin = weights.deform(model, &world, &shapes);
             let mended = relax.mend(&check, &mut skin, &[]);
-            // The components that can reach the posed skin: bones and tissue near the
-            // skin at rest, every muscle as reshaped for the pose.
-            let meshes: Vec<crate::geometry::TriMesh> = model
+            // Every component as posed, the muscles as reshaped for the pose. Not only those
+            // near the skin at rest: where a bend drags the flank skin in, belly tissue
+            // 46 mm under it at rest comes 22 mm through.
+            let components: Vec<crate::geometry::TriMesh> = model
                 .bone_meshes_at(&world)
                 .into_iter()
                 .chain(model.tissue_meshes_at(&world))
+                .chain(shapes.iter().map(|s| s.mesh()))
                 .collect();
-            let picked: Vec<Vec<DVec3>> = meshes
+            let parts: Vec<(&str, &crate::geometry::TriMesh)> = rigid_names
                 .iter()
-                .zip(&near)
-                .map(|(m, keep)| keep.iter().map(|&i| m.positions[i]).collect())
+                .chain(&muscle_names)
+                .zip(&components)
+                .map(|(n, m)| (n.as_str(), m))
                 .collect();
-            let muscles: Vec<Vec<DVec3>> = shapes.iter().map(|s| s.mesh().positions).collect();
-            let parts: Vec<(&str, &[DVec3])> = rigid_names
-                .iter()
-                .zip(&picked)
-                .chain(muscle_names.iter().zip(&muscles))
-                .map(|(n, p)| (n.as_str(), &p[..]))
-                .collect();
+            // Where the skin creases into a component between its vertices, the points
+            // on the component nearest the skin vertices in it.
+            let options = CoverOptions::default();
+            let meshes: Vec<&crate::geometry::TriMesh> = components.iter().collect();
+            let envelope = crate::geometry::side::SurfaceSide::new(&crate::geometry::TriMesh::new(
+                skin.clone(),
+                model.skin.mesh.triangles.clone(),
+            ));
+            let dips: Vec<DVec3> = crate::model::containment::skin_dips(
+                &skin,
+                &meshes,
+                options.margin,
+                crate::model::containment::DIP_REACH_M,
+            )
+            .into_iter()
+            .filter(|d| d.depth < DIP_PUSH_M && envelope.exposed(d.vertex as usize))
+            .map(|d| d.point)
+            .collect();
             // Where they reach through it (the flank over the barrel as the stifle swings
             // forward, the front of a flexed fetlock), the skin is pushed out over them,
             // then mended around what was pushed with the pushed vertices held.
-            let points: Vec<&[DVec3]> = parts.iter().map(|p| p.1).collect();
+            let points: Vec<&[DVec3]> = components
+                .iter()
+                .map(|m| &m.positions[..])
+                .chain([&dips[..]])
+                .collect();
             let covered = cover(
                 &model.skin.mesh.triangles,
                 &neighbours,
                 &mut skin,
                 &points,
-                CoverOptions::default(),
+                options,
             );
             // Judged again only when something moved, and mended again only when the
             // push left it less whole than the mend had.
@@ -309,36 +367,27 @@ pub fn walk(
                 &parts,
             );
             qualities.push(quality);
-            outside.vertices_beyond_limit += o.vertices_beyond_limit;
-            for r in &o.beyond_limit {
-                match outside
-                    .beyond_limit
-                    .iter_mut()
-                    .find(|c| c.component == r.component)
-                {
-                    Some(c) if c.max_mm >= r.max_mm => {}
-                    Some(c) => {
-                        c.max_mm = r.max_mm;
-                        c.frame = k;
-                    }
-                    None => outside.beyond_limit.push(ComponentFrame {
-                        component: r.component.clone(),
-                        max_mm: r.max_mm,
-                        frame: k,
-                    }),
-                }
-            }
-            if o.max_mm > outside.max || k == 0 {
-                outside.max = o.max_mm;
-                outside.frame = k;
-                outside.component = o.component;
-            }
+            outside.add(k, o);
+            let skin_mesh =
+                crate::geometry::TriMesh::new(skin.clone(), model.skin.mesh.triangles.clone());
+            inside.add(
+                k,
+                crate::model::containment::skin_inside(&skin_mesh, &parts),
+            );
+            // Where the file may leave a little of the skin's motion to the blend, it
+            // must not sink it onto what it covers (1 mm under it, `cover`).
+            clip.skin_close
+                .push(crate::model::containment::skin_close_to(
+                    &skin,
+                    &components,
+                    CLOSE_M,
+                ));
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
             clip.muscles.push(
-                muscles
+                components[rigid_names.len()..]
                     .iter()
-                    .map(|m| m.iter().map(|p| *p - shift).collect())
+                    .map(|m| m.positions.iter().map(|p| *p - shift).collect())
                     .collect(),
             );
         }
@@ -370,9 +419,9 @@ pub fn walk(
         &motions,
         &clip.skin,
     );
-    outside
-        .beyond_limit
-        .sort_by(|a, b| b.max_mm.total_cmp(&a.max_mm));
+    for o in [&mut outside, &mut inside] {
+        o.beyond_limit.sort_by(|a, b| b.max_mm.total_cmp(&a.max_mm));
+    }
     let slip = foot_slip(&frames);
     // Heights of a marker over the first stride (morph-target frames).
     let heights = |id: &str| -> Vec<f64> {
@@ -424,6 +473,7 @@ pub fn walk(
         rest: None,
         skin_quality,
         components_outside_mm: outside,
+        skin_into_components_mm: inside,
     };
     Ok(Animation {
         clip,

@@ -44,6 +44,39 @@ impl SurfaceSide {
     /// Where `p` lies, searching `reach` metres; `None` when the surface is not that near
     /// (or has no triangles).
     pub fn nearest(&self, p: DVec3, reach: f64) -> Option<Nearest> {
+        let (c, near, by_normal) = self.closest(p, reach)?;
+        let out = by_normal && self.crossings(p).is_multiple_of(2);
+        Some(Nearest {
+            distance: if out { c } else { -c },
+            ..near
+        })
+    }
+
+    /// Where `p` lies when it is inside the surface or less than `margin` outside it,
+    /// searching `reach` metres; `None` when it is farther out (or nothing is in reach).
+    /// Cheaper than [`SurfaceSide::nearest`] for points mostly well outside: those the
+    /// normal puts farther out are not looked at again; the rest are judged by ray
+    /// crossings alone.
+    pub fn within(&self, p: DVec3, reach: f64, margin: f64) -> Option<Nearest> {
+        let (c, near, by_normal) = self.closest(p, reach)?;
+        if by_normal && c >= margin {
+            return None;
+        }
+        // Near a pointed end the interpolated normal can say inside for a point outside:
+        // the crossings decide.
+        let out = self.crossings(p).is_multiple_of(2);
+        if out && c >= margin {
+            return None;
+        }
+        Some(Nearest {
+            distance: if out { c } else { -c },
+            ..near
+        })
+    }
+
+    /// The closest point to `p` within `reach`: its distance, where it is (the distance
+    /// left unsigned), and whether the interpolated normal there puts `p` outside.
+    fn closest(&self, p: DVec3, reach: f64) -> Option<(f64, Nearest, bool)> {
         let c = self.bvh.closest_point(p, reach)?;
         let t = c.triangle as usize;
         let [a, b, d] = self.triangles[t].map(|i| i as usize);
@@ -54,12 +87,28 @@ impl SurfaceSide {
             self.positions[d],
         );
         let normal = self.normals[a] * w.x + self.normals[b] * w.y + self.normals[d] * w.z;
-        let out = (p - c.point).dot(normal) > 0.0 && self.crossings(p).is_multiple_of(2);
-        Some(Nearest {
-            distance: if out { c.distance } else { -c.distance },
+        let near = Nearest {
+            distance: c.distance,
             triangle: t,
             weights: w,
-        })
+        };
+        Some((c.distance, near, (p - c.point).dot(normal) > 0.0))
+    }
+
+    /// Whether vertex `v` of the surface is on its outer envelope: not enclosed by another
+    /// part of the same surface (where a bend runs one sheet of skin through another, the
+    /// sheet inside is hidden).
+    pub fn exposed(&self, v: usize) -> bool {
+        let (Some(p), Some(n)) = (self.positions.get(v), self.normals.get(v)) else {
+            return false;
+        };
+        self.crossings(*p + *n * 1e-5).is_multiple_of(2)
+    }
+
+    /// The point on the surface that `near` names.
+    pub fn point(&self, near: &Nearest) -> DVec3 {
+        let [a, b, c] = self.triangles[near.triangle].map(|i| self.positions[i as usize]);
+        a * near.weights.x + b * near.weights.y + c * near.weights.z
     }
 
     /// `p`'s signed distance (positive outside) within `reach`.
@@ -117,5 +166,46 @@ mod tests {
         assert!((out - 0.2).abs() < 0.01, "{out}");
         assert!((inside + 0.5).abs() < 0.01, "{inside}");
         assert_eq!(s.signed(DVec3::new(0.0, 0.0, 3.0), 0.5), None);
+    }
+
+    #[test]
+    fn a_sheet_run_through_another_part_of_the_surface_is_not_exposed() {
+        // Two balls of 10 cm, 10 cm apart, as one surface: each passes through the other.
+        let mut mesh = shapes::ellipsoid(DVec3::ZERO, DVec3::splat(0.1), 48, 24);
+        let other = shapes::ellipsoid(DVec3::X * 0.1, DVec3::splat(0.1), 48, 24);
+        let first = mesh.positions.len();
+        mesh.append(&other);
+        let side = SurfaceSide::new(&mesh);
+        let nearest_to = |q: DVec3, from: std::ops::Range<usize>| {
+            from.min_by(|&a, &b| {
+                mesh.positions[a]
+                    .distance(q)
+                    .total_cmp(&mesh.positions[b].distance(q))
+            })
+            .expect("vertices")
+        };
+        // The second ball's far side is out in the open; its near side lies in the first.
+        assert!(side.exposed(nearest_to(DVec3::X * 0.2, first..mesh.positions.len())));
+        assert!(!side.exposed(nearest_to(DVec3::ZERO, first..mesh.positions.len())));
+        assert!(side.exposed(nearest_to(DVec3::X * -0.1, 0..first)));
+    }
+
+    #[test]
+    fn within_finds_points_inside_or_near_and_leaves_the_rest() {
+        let ball = SurfaceSide::new(&shapes::ellipsoid(DVec3::ZERO, DVec3::splat(0.1), 48, 24));
+        let inside = ball
+            .within(DVec3::new(0.0, 0.0, 0.05), 0.2, 0.001)
+            .expect("inside");
+        assert!((inside.distance + 0.05).abs() < 1e-3, "{inside:?}");
+        let near = ball
+            .within(DVec3::new(0.0, 0.1005, 0.0), 0.2, 0.001)
+            .expect("near");
+        assert!(near.distance > 0.0 && near.distance < 0.001, "{near:?}");
+        let on = ball.point(&near);
+        assert!((on.length() - 0.1).abs() < 1e-3, "{on}");
+        assert!(
+            ball.within(DVec3::new(0.0, 0.12, 0.0), 0.2, 0.001)
+                .is_none()
+        );
     }
 }

@@ -16,7 +16,8 @@ pub struct ComponentsOutside {
     /// The component with that vertex (`bone l_radius`, `muscle l_extensor…`, `tissue …`);
     /// empty when none is outside.
     pub component: String,
-    /// Component vertices more than [`LIMIT_MM`] outside.
+    /// Vertices more than [`LIMIT_MM`] through (of the components; of the skin for
+    /// [`skin_inside`]).
     pub vertices_beyond_limit: usize,
     /// Every component reaching more than [`LIMIT_MM`] outside, farthest first.
     #[serde(default)]
@@ -56,57 +57,107 @@ const SEARCH_M: f64 = 0.3;
 
 /// The components of `model` (in the pose its segments stand in) against its skin.
 pub fn components_outside(model: &Canonical) -> ComponentsOutside {
-    let mut parts: Vec<(String, Vec<DVec3>)> = Vec::new();
+    let mut parts: Vec<(String, crate::geometry::TriMesh)> = Vec::new();
     for (b, m) in model.bones.iter().zip(model.bone_meshes_world()) {
-        parts.push((format!("bone {}", b.name), m.positions));
+        parts.push((format!("bone {}", b.name), m));
     }
     for (k, m) in model.muscles.iter().zip(model.muscle_meshes_world()) {
-        parts.push((format!("muscle {}", k.name), m.positions));
+        parts.push((format!("muscle {}", k.name), m));
     }
     for (t, m) in model.tissues.iter().zip(model.tissue_meshes_world()) {
-        parts.push((format!("tissue {}", t.name), m.positions));
+        parts.push((format!("tissue {}", t.name), m));
     }
-    let named: Vec<(&str, &[DVec3])> = parts.iter().map(|(n, p)| (n.as_str(), &p[..])).collect();
+    let named: Vec<(&str, &crate::geometry::TriMesh)> =
+        parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
     outside_of(&model.skin.mesh, &named)
 }
 
-/// Named components' vertices (world frame) against `skin`.
+/// Named components (world frame) against `skin`: how far their vertices reach outside it.
 pub fn outside_of(
     skin: &crate::geometry::TriMesh,
-    parts: &[(&str, &[DVec3])],
+    parts: &[(&str, &crate::geometry::TriMesh)],
 ) -> ComponentsOutside {
-    let mut out = ComponentsOutside::default();
+    let mut out = Reaches::new(parts);
     if skin.triangles.is_empty() {
-        return out;
+        return out.done();
     }
     let side = SurfaceSide::new(skin);
-    for (name, positions) in parts {
-        let mut reach: f64 = 0.0;
-        for p in *positions {
-            let Some(s) = side.signed(*p, SEARCH_M) else {
-                continue;
-            };
-            let d = s.max(0.0) * 1e3;
-            if d > LIMIT_MM {
-                out.vertices_beyond_limit += 1;
+    for (c, (_, mesh)) in parts.iter().enumerate() {
+        for p in &mesh.positions {
+            if let Some(s) = side.signed(*p, SEARCH_M) {
+                out.note(c, s.max(0.0) * 1e3);
             }
-            reach = reach.max(d);
-            if d > out.max_mm {
-                out.max_mm = d;
-                out.component = (*name).to_string();
-            }
-        }
-        if reach > LIMIT_MM {
-            out.beyond_limit.push(ComponentReach {
-                component: (*name).to_string(),
-                max_mm: reach,
-            });
         }
     }
-    out.beyond_limit
-        .sort_by(|a, b| b.max_mm.total_cmp(&a.max_mm));
-    out
+    out.done()
 }
+
+/// The same from the skin's side: how deep its vertices on the outer envelope dip into
+/// the named components ([`skin_dips`]), which shows where the skin creases across a
+/// component between its vertices.
+pub fn skin_inside(
+    skin: &crate::geometry::TriMesh,
+    parts: &[(&str, &crate::geometry::TriMesh)],
+) -> ComponentsOutside {
+    let mut out = Reaches::new(parts);
+    if skin.triangles.is_empty() {
+        return out.done();
+    }
+    let side = SurfaceSide::new(skin);
+    let meshes: Vec<&crate::geometry::TriMesh> = parts.iter().map(|(_, m)| *m).collect();
+    let dips = skin_dips(&skin.positions, &meshes, 0.0, DIP_REACH_M);
+    for dip in dips.iter().filter(|d| side.exposed(d.vertex as usize)) {
+        out.note(dip.component, dip.depth.max(0.0) * 1e3);
+    }
+    out.done()
+}
+
+/// How far each named component shows through the skin, gathered point by point.
+struct Reaches<'a> {
+    names: Vec<&'a str>,
+    reach: Vec<f64>,
+    out: ComponentsOutside,
+}
+
+impl<'a> Reaches<'a> {
+    fn new(parts: &[(&'a str, &crate::geometry::TriMesh)]) -> Self {
+        Reaches {
+            names: parts.iter().map(|p| p.0).collect(),
+            reach: vec![0.0; parts.len()],
+            out: ComponentsOutside::default(),
+        }
+    }
+
+    /// A point of component `c` through the skin by `mm` (0: not through).
+    fn note(&mut self, c: usize, mm: f64) {
+        if mm > LIMIT_MM {
+            self.out.vertices_beyond_limit += 1;
+        }
+        self.reach[c] = self.reach[c].max(mm);
+        if mm > self.out.max_mm {
+            self.out.max_mm = mm;
+            self.out.component = self.names[c].to_string();
+        }
+    }
+
+    fn done(mut self) -> ComponentsOutside {
+        for (c, r) in self.reach.iter().enumerate() {
+            if *r > LIMIT_MM {
+                self.out.beyond_limit.push(ComponentReach {
+                    component: self.names[c].to_string(),
+                    max_mm: *r,
+                });
+            }
+        }
+        self.out
+            .beyond_limit
+            .sort_by(|a, b| b.max_mm.total_cmp(&a.max_mm));
+        self.out
+    }
+}
+
+/// How deep into a component a skin vertex is looked for, metres.
+pub const DIP_REACH_M: f64 = 0.05;
 
 /// Pushes `model`'s skin out over its components as they stand ([`cover`]): the
 /// canonical builder's implicit surface runs thinner than the coffin bone at the hoof
@@ -139,27 +190,79 @@ pub fn cover_skin(model: &mut Canonical) -> Covered {
     done
 }
 
-/// The vertices of each bone, then each tissue, of `model` at rest that lie within
-/// `depth` metres of its skin (or outside it): the only ones a pose can bring through the
-/// skin, since the skin follows the bones it is anchored to (§2) everywhere but at the
-/// joints, and there by less than the depth chosen.
-pub fn near_skin(model: &Canonical, depth: f64) -> Vec<Vec<usize>> {
-    let skin = &model.skin.mesh;
-    if skin.triangles.is_empty() {
+/// The skin vertices (increasing) within `reach` metres of any of `components`' surfaces:
+/// where a skin drawn a little inside its computed place would let them show.
+pub fn skin_close_to(
+    skin: &[DVec3],
+    components: &[crate::geometry::TriMesh],
+    reach: f64,
+) -> Vec<u32> {
+    let mut all = crate::geometry::TriMesh::default();
+    for c in components {
+        all.append(c);
+    }
+    if all.triangles.is_empty() {
         return Vec::new();
     }
-    let side = SurfaceSide::new(skin);
-    model
-        .bone_meshes_world()
-        .iter()
-        .chain(&model.tissue_meshes_world())
-        .map(|m| {
-            (0..m.positions.len())
-                .filter(|&i| {
-                    side.signed(m.positions[i], depth)
-                        .is_some_and(|s| s > -depth)
-                })
-                .collect()
+    let bvh = crate::geometry::Bvh::new(&all);
+    (0..skin.len() as u32)
+        .filter(|&v| bvh.closest_point(skin[v as usize], reach).is_some())
+        .collect()
+}
+
+/// A skin vertex inside a component or nearer its surface than a margin: the skin's
+/// crease across the middle of a large component triangle (the flank over the belly
+/// tissue) leaves every component vertex inside the skin, but not the component.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dip {
+    /// The component (index into the list given).
+    pub component: usize,
+    /// The skin vertex.
+    pub vertex: u32,
+    /// The closest point on the component's surface.
+    pub point: DVec3,
+    /// How far the skin vertex is inside the component, metres (negative: outside it by
+    /// less than the margin).
+    pub depth: f64,
+}
+
+/// Every skin vertex (`skin`) inside one of `components` (closed, outward-wound) or less
+/// than `margin` metres outside it, searching `reach` metres into each.
+pub fn skin_dips(
+    skin: &[DVec3],
+    components: &[&crate::geometry::TriMesh],
+    margin: f64,
+    reach: f64,
+) -> Vec<Dip> {
+    use rayon::prelude::*;
+    components
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(c, mesh)| {
+            let mut found = Vec::new();
+            if mesh.triangles.is_empty() {
+                return found;
+            }
+            let (lo, hi) = mesh.positions.iter().fold(
+                (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
+                |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+            );
+            let (lo, hi) = (lo - DVec3::splat(margin), hi + DVec3::splat(margin));
+            let side = SurfaceSide::new(mesh);
+            for (v, p) in skin.iter().enumerate() {
+                if p.cmplt(lo).any() || p.cmpgt(hi).any() {
+                    continue;
+                }
+                if let Some(n) = side.within(*p, reach, margin) {
+                    found.push(Dip {
+                        component: c,
+                        vertex: v as u32,
+                        point: side.point(&n),
+                        depth: -n.distance,
+                    });
+                }
+            }
+            found
         })
         .collect()
 }
@@ -200,5 +303,43 @@ mod tests {
                 .all(|w| w[0].max_mm >= w[1].max_mm)
         );
         assert!(moved.beyond_limit.iter().all(|c| c.max_mm > LIMIT_MM));
+    }
+
+    #[test]
+    fn only_the_skin_vertices_within_reach_of_a_component_are_close() {
+        let component = crate::geometry::TriMesh::new(
+            vec![
+                DVec3::new(-0.1, 0.0, -0.1),
+                DVec3::new(0.1, 0.0, -0.1),
+                DVec3::new(0.0, 0.0, 0.1),
+            ],
+            vec![[0, 1, 2]],
+        );
+        let skin = [
+            DVec3::new(0.0, 0.004, 0.0),
+            DVec3::new(0.0, -0.002, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(0.05, 0.0029, -0.05),
+        ];
+        assert_eq!(skin_close_to(&skin, &[component], 0.003), [1, 3]);
+        assert!(skin_close_to(&skin, &[], 0.003).is_empty());
+    }
+
+    #[test]
+    fn skin_vertices_inside_a_component_or_within_the_margin_of_it_dip() {
+        // A ball of 1 cm about the origin, finely faceted.
+        let ball = crate::geometry::shapes::ellipsoid(DVec3::ZERO, DVec3::splat(0.01), 64, 32);
+        let skin = [
+            DVec3::new(0.0, 0.0, 0.005),
+            DVec3::new(0.0, 0.0, 0.0105),
+            DVec3::new(0.0, 0.0, 0.02),
+            DVec3::new(0.5, 0.0, 0.0),
+        ];
+        let dips = skin_dips(&skin, &[&ball], 0.001, 0.05);
+        assert_eq!(dips.len(), 2, "{dips:?}");
+        assert_eq!((dips[0].vertex, dips[1].vertex), (0, 1));
+        assert!((dips[0].depth - 0.005).abs() < 1e-4, "{dips:?}");
+        assert!((dips[1].depth + 0.0005).abs() < 1e-4, "{dips:?}");
+        assert!((dips[0].point.z - 0.01).abs() < 1e-4, "{dips:?}");
     }
 }
