@@ -27,6 +27,9 @@ pub struct RestChange {
     pub max_degrees: f64,
     /// How far the body was lowered (negative: raised) to stand on the ground, metres.
     pub lowered_m: f64,
+    /// How far the skin was pushed out over the components, at most, millimetres (a
+    /// morph's rest skin need not cover them: a tape sheet's fit swells the tissue).
+    pub skin_pushed_mm: f64,
 }
 
 /// A joint turned by less than this, degrees, is not listed in [`RestChange::joints`].
@@ -68,6 +71,7 @@ pub fn normalise(
             joints,
             max_degrees,
             lowered_m: if lowered.is_finite() { lowered } else { 0.0 },
+            skin_pushed_mm: 0.0,
         },
     ))
 }

@@ -122,9 +122,10 @@ fn print_summary(
         };
         writeln!(
             out,
-            "  rest state: {} joints brought to the canonical's standing angles (largest turn {:.1}°), {way} {mm:.0} mm onto the ground",
+            "  rest state: {} joints brought to the canonical's standing angles (largest turn {:.1}°), {way} {mm:.0} mm onto the ground, the skin pushed out up to {:.1} mm over the components",
             r.joints.len(),
             r.max_degrees,
+            r.skin_pushed_mm,
         )?;
     }
     writeln!(

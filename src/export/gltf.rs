@@ -214,7 +214,12 @@ pub fn normalised(
         return Err(AnimateError::NoSkin);
     }
     let rbf = SkinRbf::new(canonical, SkinOptions::paper(canonical))?;
-    Ok(crate::anim::rest::normalise(model, canonical, &rbf)?)
+    let (mut rested, mut change) = crate::anim::rest::normalise(model, canonical, &rbf)?;
+    // The walk pushes each frame's skin out only as far as a pose brings the components
+    // through; where they stand through at rest (the demo pony's barrel tissue, 19.7 mm),
+    // the rest skin is pushed out first.
+    change.skin_pushed_mm = crate::model::containment::cover_skin(&mut rested).max_push_mm;
+    Ok((rested, change))
 }
 
 /// Walks `model` for `cycles` strides at `fps` (§5.2): poses from [`Walk`], the skin from
