@@ -216,7 +216,7 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
     }
 
     // `canter animate` walks the rest state: the head turned at the barn does not walk
-    // along, and the walk's model is rest.glb.
+    // along, and the walk's model is rest.glb (its skin pushed out over the components).
     let o = canter(
         dir.path(),
         &[
@@ -246,8 +246,14 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
             .fold(0.0, f64::max)
     };
     assert!(far(&joints(&walk), &joints(&rest)) < 1e-3);
-    let worst = far(&walk.skin.mesh.positions, &rest.skin.mesh.positions);
-    assert!(worst < 1e-3, "the walk's skin is {worst} m from rest.glb's");
+    // The walk starts from rest.glb's skin pushed out over the components.
+    let mut covered = rest.clone();
+    canter::model::containment::cover_skin(&mut covered);
+    let worst = far(&walk.skin.mesh.positions, &covered.skin.mesh.positions);
+    assert!(
+        worst < 1e-3,
+        "the walk's skin is {worst} m from rest.glb's, covered"
+    );
 }
 
 #[test]
