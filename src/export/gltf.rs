@@ -366,19 +366,14 @@ pub fn walk(
                 }
             };
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
-            // How far the components reach through the skin as it is written.
-            let o = crate::model::containment::outside_of(
-                &crate::geometry::TriMesh::new(skin.clone(), model.skin.mesh.triangles.clone()),
-                &parts,
-            );
+            // How far the components reach through the skin as it is written, both ways.
+            let written = crate::geometry::side::SurfaceSide::new(&crate::geometry::TriMesh::new(
+                skin.clone(),
+                model.skin.mesh.triangles.clone(),
+            ));
             qualities.push(quality);
-            outside.add(k, o);
-            let skin_mesh =
-                crate::geometry::TriMesh::new(skin.clone(), model.skin.mesh.triangles.clone());
-            inside.add(
-                k,
-                crate::model::containment::skin_inside(&skin_mesh, &parts),
-            );
+            outside.add(k, crate::model::containment::outside_of(&written, &parts));
+            inside.add(k, crate::model::containment::skin_inside(&written, &parts));
             // Where the file may leave a little of the skin's motion to the blend, it
             // must not sink it onto what it covers (1 mm under it, `cover`).
             clip.skin_close

@@ -36,6 +36,11 @@ impl SurfaceSide {
         }
     }
 
+    /// The surface's vertex positions.
+    pub fn positions(&self) -> &[DVec3] {
+        &self.positions
+    }
+
     /// The surface's vertex normals (unit, area-weighted).
     pub fn normals(&self) -> &[DVec3] {
         &self.normals

@@ -69,19 +69,19 @@ pub fn components_outside(model: &Canonical) -> ComponentsOutside {
     }
     let named: Vec<(&str, &crate::geometry::TriMesh)> =
         parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
-    outside_of(&model.skin.mesh, &named)
+    if model.skin.mesh.triangles.is_empty() {
+        return ComponentsOutside::default();
+    }
+    outside_of(&SurfaceSide::new(&model.skin.mesh), &named)
 }
 
-/// Named components (world frame) against `skin`: how far their vertices reach outside it.
+/// Named components (world frame) against the skin `side` is built on: how far their
+/// vertices reach outside it.
 pub fn outside_of(
-    skin: &crate::geometry::TriMesh,
+    side: &SurfaceSide,
     parts: &[(&str, &crate::geometry::TriMesh)],
 ) -> ComponentsOutside {
     let mut out = Reaches::new(parts);
-    if skin.triangles.is_empty() {
-        return out.done();
-    }
-    let side = SurfaceSide::new(skin);
     for (c, (_, mesh)) in parts.iter().enumerate() {
         for p in &mesh.positions {
             if let Some(s) = side.signed(*p, SEARCH_M) {
@@ -96,16 +96,12 @@ pub fn outside_of(
 /// the named components ([`skin_dips`]), which shows where the skin creases across a
 /// component between its vertices.
 pub fn skin_inside(
-    skin: &crate::geometry::TriMesh,
+    side: &SurfaceSide,
     parts: &[(&str, &crate::geometry::TriMesh)],
 ) -> ComponentsOutside {
     let mut out = Reaches::new(parts);
-    if skin.triangles.is_empty() {
-        return out.done();
-    }
-    let side = SurfaceSide::new(skin);
     let meshes: Vec<&crate::geometry::TriMesh> = parts.iter().map(|(_, m)| *m).collect();
-    let dips = skin_dips(&skin.positions, &meshes, 0.0, DIP_REACH_M);
+    let dips = skin_dips(side.positions(), &meshes, 0.0, DIP_REACH_M);
     for dip in dips.iter().filter(|d| side.exposed(d.vertex as usize)) {
         out.note(dip.component, dip.depth.max(0.0) * 1e3);
     }
