@@ -255,9 +255,8 @@ fn over_or(d: &[DVec3], tolerance: f64, keep: impl Fn(usize) -> bool) -> Vec<u32
     vec![largest as u32]
 }
 
-/// Muscle `mi`'s rest `mesh` (world) in segment `carrier`'s frame, and per target of
-/// `clip` the position and normal displacements of its posed mesh in that segment's posed
-/// frame (`globals`).
+/// Muscle `mi`'s mesh (world, rest) in segment `carrier`'s rest frame, and per target how
+/// it leaves that frame ([`on_segment`]).
 fn muscle_on(
     mesh: &TriMesh,
     mi: usize,
@@ -265,6 +264,27 @@ fn muscle_on(
     rest_world: &[glam::DAffine3],
     globals: &[Vec<glam::DAffine3>],
     clip: Option<&Clip>,
+) -> (TriMesh, Vec<Residual>) {
+    let posed: Vec<&[DVec3]> = clip
+        .map(|c| {
+            c.muscles
+                .iter()
+                .filter_map(|f| f.get(mi).map(|p| &p[..]))
+                .collect()
+        })
+        .unwrap_or_default();
+    on_segment(mesh, carrier, rest_world, globals, &posed)
+}
+
+/// `mesh` (world, rest) in segment `carrier`'s rest frame, and per target (`posed`, its
+/// positions in the top node's frame, with the segments at `globals`) how it leaves that
+/// frame: what a morph target on a mesh riding the segment's node must hold.
+fn on_segment(
+    mesh: &TriMesh,
+    carrier: usize,
+    rest_world: &[glam::DAffine3],
+    globals: &[Vec<glam::DAffine3>],
+    posed: &[&[DVec3]],
 ) -> (TriMesh, Vec<Residual>) {
     let to_local = rest_world
         .get(carrier)
@@ -279,39 +299,53 @@ fn muscle_on(
         mesh.triangles.clone(),
     );
     let local_normals = local.vertex_normals();
-    let residuals = clip
-        .map(|c| {
-            c.muscles
+    let residuals = posed
+        .iter()
+        .zip(globals)
+        .filter_map(|(posed, g)| {
+            let back = g.get(carrier)?.inverse();
+            let posed = TriMesh::new(
+                posed.iter().map(|p| back.transform_point3(*p)).collect(),
+                mesh.triangles.clone(),
+            );
+            let dp = posed
+                .positions
                 .iter()
-                .zip(globals)
-                .filter_map(|(frame, g)| {
-                    let posed = frame.get(mi)?;
-                    let back = g.get(carrier)?.inverse();
-                    let posed = TriMesh::new(
-                        posed.iter().map(|p| back.transform_point3(*p)).collect(),
-                        mesh.triangles.clone(),
-                    );
-                    let dp = posed
-                        .positions
-                        .iter()
-                        .zip(&local.positions)
-                        .map(|(a, b)| *a - *b)
-                        .collect();
-                    let dn = posed
-                        .vertex_normals()
-                        .iter()
-                        .zip(&local_normals)
-                        .map(|(a, b)| *a - *b)
-                        .collect();
-                    Some(Residual {
-                        positions: dp,
-                        normals: dn,
-                    })
-                })
-                .collect()
+                .zip(&local.positions)
+                .map(|(a, b)| *a - *b)
+                .collect();
+            let dn = posed
+                .vertex_normals()
+                .iter()
+                .zip(&local_normals)
+                .map(|(a, b)| *a - *b)
+                .collect();
+            Some(Residual {
+                positions: dp,
+                normals: dn,
+            })
         })
-        .unwrap_or_default();
+        .collect();
     (local, residuals)
+}
+
+/// Vertices a set of residual targets on a component keeps over all targets (those it
+/// would leave out of the skin's side, or whose normal turns): none means the component
+/// rides its node as it is.
+fn kept_by(residuals: &[Residual], normals: &[DVec3]) -> usize {
+    residuals
+        .iter()
+        .map(|r| {
+            let moved = Keep::Inside.moved(&r.positions, &r.normals, normals);
+            let turned = r.normals.iter().filter(|d| d.length() > NORMAL_TOLERANCE);
+            // `moved` holds one vertex even when nothing moves.
+            let moved = moved
+                .iter()
+                .filter(|&&v| r.positions[v as usize].length() > SIDE_TOLERANCE)
+                .count();
+            moved + turned.count()
+        })
+        .sum()
 }
 
 /// `binding` with its weights as the file stores them.
@@ -873,6 +907,9 @@ pub struct Clip {
     pub skin_close: Vec<Vec<u32>>,
     /// Per target, per muscle: the muscle mesh's vertex positions, top node's frame.
     pub muscles: Vec<Vec<Vec<DVec3>>>,
+    /// Per target, per tissue: the ellipsoid's mesh ([`Canonical::soft_tissue_meshes_at`]) as it
+    /// gives way to the skin, top node's frame; empty: every tissue rides its segment.
+    pub tissues: Vec<Vec<Vec<DVec3>>>,
     /// Per key: each marker's position in the top node's frame.
     pub markers: Vec<Vec<DVec3>>,
     /// How the skin follows the segments in the file (glTF skinning); each target stores
@@ -1036,17 +1073,52 @@ pub fn write_layers(
     }
     let mut extra_nodes: Vec<json::Node> = Vec::new();
     let base_extra = first_segment_node + model.segments.len() as u32;
-    for t in model.tissues.iter().filter(|_| unit.is_some()) {
+    // Nodes whose mesh changes shape over the clip (one morph target per frame).
+    let mut shaped = Vec::new();
+    let tissue_meshes = match clip {
+        Some(c) if unit.is_some() && !c.tissues.is_empty() => {
+            model.soft_tissue_meshes_at(&rest_world)
+        }
+        _ => Vec::new(),
+    };
+    for (ti, t) in model.tissues.iter().enumerate().filter(|_| unit.is_some()) {
         let mut n = node(format!("tissue:{}", t.name));
-        trs(&mut n, t.center, t.rotation, Some(t.radii));
-        n.mesh = unit;
-        children[t.segment].push(base_extra + extra_nodes.len() as u32);
+        let at = base_extra + extra_nodes.len() as u32;
+        // A tissue that gives way to the skin somewhere in the clip carries its own mesh
+        // in its segment's frame, with a target per frame; the others scale the sphere.
+        let given = tissue_meshes.get(ti).and_then(|mesh| {
+            let posed: Vec<&[DVec3]> = clip?
+                .tissues
+                .iter()
+                .filter_map(|f| f.get(ti).map(|p| &p[..]))
+                .collect();
+            let (local, residuals) = on_segment(mesh, t.segment, &rest_world, &globals, &posed);
+            (kept_by(&residuals, &local.vertex_normals()) > 0).then_some((local, residuals))
+        });
+        match given {
+            Some((local, residuals)) => {
+                n.mesh = Some(w.mesh_with_targets(
+                    &format!("tissue:{}", t.name),
+                    &local,
+                    tissue_m,
+                    vec![],
+                    None,
+                    &residuals,
+                    None,
+                ));
+                shaped.push(at);
+            }
+            None => {
+                trs(&mut n, t.center, t.rotation, Some(t.radii));
+                n.mesh = unit;
+            }
+        }
+        children[t.segment].push(at);
         extra_nodes.push(n);
     }
     // Each muscle rides the node of one of its attachments' segments (its mesh in that
     // frame): the one that leaves the fewest vertices to its morph targets, which hold how
     // a muscle spanning a joint leaves that segment in each frame.
-    let mut muscle_nodes = Vec::new();
     let muscle_meshes = if layers.muscles {
         model.muscle_meshes_world()
     } else {
@@ -1058,20 +1130,7 @@ pub fn write_layers(
         let mut best: Option<(usize, usize, TriMesh, Vec<Residual>)> = None;
         for &carrier in &carriers {
             let (local, residuals) = muscle_on(&mesh, mi, carrier, &rest_world, &globals, clip);
-            let normals = local.vertex_normals();
-            let left: usize = residuals
-                .iter()
-                .map(|r| {
-                    let moved = Keep::Inside.moved(&r.positions, &r.normals, &normals);
-                    let turned = r.normals.iter().filter(|d| d.length() > NORMAL_TOLERANCE);
-                    // `moved` holds one vertex even when nothing moves.
-                    let moved = moved
-                        .iter()
-                        .filter(|&&v| r.positions[v as usize].length() > SIDE_TOLERANCE)
-                        .count();
-                    moved + turned.count()
-                })
-                .sum();
+            let left = kept_by(&residuals, &local.vertex_normals());
             if best.as_ref().is_none_or(|b| left < b.1) {
                 best = Some((carrier, left, local, residuals));
             }
@@ -1094,7 +1153,7 @@ pub fn write_layers(
         n.mesh = Some(mesh_i);
         let at = base_extra + extra_nodes.len() as u32;
         if moves {
-            muscle_nodes.push(at);
+            shaped.push(at);
         }
         if let Some(c) = children.get_mut(carrier) {
             c.push(at);
@@ -1189,7 +1248,7 @@ pub fn write_layers(
             top: 0,
             first_segment: first_segment_node,
             skin: skin_idx,
-            muscles: muscle_nodes,
+            shaped,
             markers: marker_node_ids,
         };
         animate(&mut w, c, &nodes)?;
@@ -1320,25 +1379,29 @@ fn check_clip(model: &Canonical, clip: &Clip) -> Result<(), GlbError> {
             ));
         }
     }
-    if !clip.muscles.is_empty() {
-        if clip.muscles.len() != targets {
+    let muscles = model.muscle_meshes_world();
+    let tissues = model.soft_tissue_meshes_at(&model.rest_transforms());
+    for (kind, frames, meshes) in [
+        ("muscle", &clip.muscles, &muscles),
+        ("tissue", &clip.tissues, &tissues),
+    ] {
+        if frames.is_empty() {
+            continue;
+        }
+        if frames.len() != targets {
             return bad(format!(
-                "{} muscle targets for {targets} skin targets",
-                clip.muscles.len()
+                "{} {kind} targets for {targets} skin targets",
+                frames.len()
             ));
         }
-        let rest: Vec<usize> = model
-            .muscle_meshes_world()
+        let rest = meshes.iter().map(|m| m.positions.len());
+        if let Some(t) = frames
             .iter()
-            .map(|m| m.positions.len())
-            .collect();
-        for (t, frame) in clip.muscles.iter().enumerate() {
-            let counts: Vec<usize> = frame.iter().map(Vec::len).collect();
-            if counts != rest {
-                return bad(format!(
-                    "muscle target {t} does not match the muscle meshes"
-                ));
-            }
+            .position(|frame| frame.iter().map(Vec::len).ne(rest.clone()))
+        {
+            return bad(format!(
+                "{kind} target {t} does not match the {kind} meshes"
+            ));
         }
     }
     Ok(())
@@ -1349,7 +1412,8 @@ struct AnimatedNodes {
     top: u32,
     first_segment: u32,
     skin: Option<u32>,
-    muscles: Vec<u32>,
+    /// Muscles and tissue whose meshes have a target per frame.
+    shaped: Vec<u32>,
     markers: Vec<u32>,
 }
 
@@ -1452,8 +1516,8 @@ fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), Glb
     if let Some(s) = nodes.skin {
         morphing.push((s, clip.skin.len()));
     }
-    for &m in &nodes.muscles {
-        morphing.push((m, clip.muscles.len()));
+    for &m in &nodes.shaped {
+        morphing.push((m, clip.skin.len()));
     }
     for (node, n) in morphing {
         if n > 0 {
@@ -1734,14 +1798,19 @@ mod tests {
         assert!(e.to_string().contains("a type glTF does not allow"), "{e}");
     }
 
-    #[test]
-    fn a_clip_that_does_not_fit_the_model_is_an_error_not_a_broken_file() {
-        let model = test_canonical();
-        let rest: Vec<glam::DAffine3> = model
+    /// Every segment at rest relative to its parent: a clip's key that stands still.
+    fn still(model: &Canonical) -> Vec<glam::DAffine3> {
+        model
             .segments
             .iter()
             .map(|s| s.parent_from_segment)
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn a_clip_that_does_not_fit_the_model_is_an_error_not_a_broken_file() {
+        let model = test_canonical();
+        let rest = still(model);
         let markers: Vec<DVec3> = model.markers.iter().map(|m| m.position).collect();
         let good = Clip {
             name: "still".into(),
@@ -1752,10 +1821,18 @@ mod tests {
             skin: vec![model.skin.mesh.positions.clone()],
             skin_close: Vec::new(),
             muscles: Vec::new(),
+            tissues: Vec::new(),
             markers: vec![markers; 2],
             skin_binding: Binding::default(),
         };
         assert!(write_with(model, Some(&good)).is_ok());
+        let mut soft = good.clone();
+        soft.tissues = vec![Vec::new(); 2];
+        let err = write_with(model, Some(&soft)).expect_err("two tissue targets for one");
+        assert!(err.to_string().contains("tissue targets"), "{err}");
+        soft.tissues = vec![vec![Vec::new(); model.tissues.len()]];
+        let err = write_with(model, Some(&soft)).expect_err("empty tissue meshes");
+        assert!(err.to_string().contains("tissue target 0"), "{err}");
         let mut short = good.clone();
         short.segments[1].pop();
         let err = write_with(model, Some(&short)).expect_err("a segment short");
@@ -1774,6 +1851,61 @@ mod tests {
         let mut backwards = good;
         backwards.times = vec![0.5, 0.5];
         assert!(write_with(model, Some(&backwards)).is_err());
+    }
+
+    #[test]
+    fn a_tissue_that_gives_way_carries_its_own_targets_and_the_others_scale_the_sphere() {
+        let model = test_canonical();
+        let rest = still(model);
+        let mut tissues: Vec<Vec<DVec3>> = model
+            .soft_tissue_meshes_at(&model.rest_transforms())
+            .into_iter()
+            .map(|m| m.positions)
+            .collect();
+        // The belly drawn 1 cm in toward its centre where it is lowest.
+        let belly = model.tissues.iter().position(|t| t.name == "belly");
+        let belly = belly.expect("the canonical has a belly");
+        let low = tissues[belly].iter().map(|p| p.y).fold(f64::MAX, f64::min);
+        for p in tissues[belly].iter_mut().filter(|p| p.y < low + 0.05) {
+            p.y += 0.01;
+        }
+        let clip = Clip {
+            name: "still".into(),
+            times: vec![0.0, 0.5],
+            travel: vec![DVec3::ZERO; 2],
+            segments: vec![rest; 2],
+            target_of_key: vec![0, 0],
+            skin: vec![model.skin.mesh.positions.clone()],
+            tissues: vec![tissues],
+            markers: vec![model.markers.iter().map(|m| m.position).collect(); 2],
+            ..Clip::default()
+        };
+        let bytes = write_with(model, Some(&clip)).expect("written");
+        let doc = gltf::Gltf::from_slice_without_validation(&bytes).expect("a glTF");
+        let targets = |name: &str| {
+            let node = doc.nodes().find(|n| n.name() == Some(name)).expect(name);
+            let mesh = node.mesh().expect("a mesh");
+            let p = mesh.primitives().next().expect("a primitive");
+            (mesh.name().map(str::to_string), p.morph_targets().count())
+        };
+        assert_eq!(
+            targets("tissue:belly"),
+            (Some("tissue:belly".to_string()), 1)
+        );
+        assert_eq!(
+            targets("tissue:barrel"),
+            (Some("tissue:unit_sphere".to_string()), 0)
+        );
+        let weights = doc
+            .animations()
+            .flat_map(|a| a.channels().collect::<Vec<_>>())
+            .filter(|c| c.target().property() == gltf::animation::Property::MorphTargetWeights)
+            .filter_map(|c| c.target().node().name().map(str::to_string))
+            .collect::<Vec<_>>();
+        assert!(weights.contains(&"tissue:belly".to_string()), "{weights:?}");
+        // Read back, the model keeps its ellipsoids.
+        let back = read(&bytes).expect("read back");
+        assert_eq!(back.tissues[belly].radii, model.tissues[belly].radii);
     }
 
     #[test]

@@ -261,11 +261,11 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
 
     // The limits on component pixels are what shows today: the canonical none (6, a fleck
     // at the elbow, before its skin was pushed out over its components); this morph 6 (17
-    // before); its walk up to 30, the belly tissue where the flank skin creases more than
-    // 1 cm into it (64 before the skin was pushed out over the points of the components
-    // that it dips into and the file kept the skin's exact place near them; 276 before the
-    // walk's skin was pushed out over the components' vertices). docs/animation.md says
-    // what is left.
+    // before); its walk up to 5 (30 before the tissue gave way to the skin where the
+    // stifle swings into the belly; 64 before the skin was pushed out over the points of
+    // the components that it dips into and the file kept the skin's exact place near them;
+    // 276 before the walk's skin was pushed out over the components' vertices).
+    // docs/animation.md says what is left.
     let canonical_report = view(&browser, port, &profile, "horse.glb");
     check_file(&canonical_report, canonical(), "horse.glb", 0);
     assert_eq!(canonical_report["animations"], serde_json::json!([]));
@@ -275,7 +275,7 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     check_file(&morph_report, &model, "morphed.glb", 8);
 
     let walk = view(&browser, port, &profile, "walk.glb");
-    check_file(&walk, &model, "walk.glb", 36);
+    check_file(&walk, &model, "walk.glb", 8);
     // The clip three.js plays is the walk canter wrote: its name and length, the skin
     // skinned with one morph target per frame of a stride.
     let clips = walk["animations"].as_array().expect("animations");

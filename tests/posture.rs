@@ -249,6 +249,7 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
     // The walk starts from rest.glb's skin pushed out over the components.
     let mut covered = rest.clone();
     canter::model::containment::cover_skin(&mut covered);
+    canter::model::containment::cover_dips(&mut covered);
     let worst = far(&walk.skin.mesh.positions, &covered.skin.mesh.positions);
     assert!(
         worst < 1e-3,

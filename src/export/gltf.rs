@@ -190,6 +190,12 @@ impl Animation {
 /// inner thigh sweeps through the belly tissue a push along its normal only tears it.
 const DIP_PUSH_M: f64 = 0.01;
 
+/// How far under the skin soft tissue is drawn where the skin comes into it, metres.
+const TUCK_M: f64 = 0.001;
+
+/// Tissue vertices farther than this from the skin are not looked at, metres.
+const TUCK_REACH_M: f64 = 0.1;
+
 /// Skin vertices this near a component in a frame keep their exact place in the file,
 /// metres: the file's leave-out tolerance and then some.
 const CLOSE_M: f64 = 3e-3;
@@ -219,6 +225,8 @@ pub fn normalised(
     // through; where they stand through at rest (the demo pony's barrel tissue, 19.7 mm),
     // the rest skin is pushed out first.
     change.skin_pushed_mm = crate::model::containment::cover_skin(&mut rested).max_push_mm;
+    let dips = crate::model::containment::cover_dips(&mut rested).max_push_mm;
+    change.skin_pushed_mm = change.skin_pushed_mm.max(dips);
     Ok((rested, change))
 }
 
@@ -298,32 +306,22 @@ pub fn walk(
             let start = Instant::now();
             let mut skin = weights.deform(model, &world, &shapes);
             let mended = relax.mend(&check, &mut skin, &[]);
-            // Every component as posed, the muscles as reshaped for the pose. Not only those
-            // near the skin at rest: where a bend drags the flank skin in, belly tissue
-            // 46 mm under it at rest comes 22 mm through.
-            let components: Vec<crate::geometry::TriMesh> = model
-                .bone_meshes_at(&world)
-                .into_iter()
-                .chain(model.tissue_meshes_at(&world))
-                .chain(shapes.iter().map(|s| s.mesh()))
-                .collect();
-            let parts: Vec<(&str, &crate::geometry::TriMesh)> = rigid_names
-                .iter()
-                .chain(&muscle_names)
-                .zip(&components)
-                .map(|(n, m)| (n.as_str(), m))
-                .collect();
-            // Where the skin creases into a component between its vertices, the points
-            // on the component nearest the skin vertices in it.
+            // Every firm component as posed (bones, the muscles reshaped for the pose). Not
+            // only those near the skin at rest: every vertex is looked at.
+            let bones = model.bone_meshes_at(&world);
+            let mut tissues = model.soft_tissue_meshes_at(&world);
+            let muscles: Vec<crate::geometry::TriMesh> = shapes.iter().map(|s| s.mesh()).collect();
+            let firm: Vec<&crate::geometry::TriMesh> = bones.iter().chain(&muscles).collect();
+            // Where the skin creases into one between its vertices, the points on it
+            // nearest the skin vertices in it.
             let options = CoverOptions::default();
-            let meshes: Vec<&crate::geometry::TriMesh> = components.iter().collect();
             let envelope = crate::geometry::side::SurfaceSide::new(&crate::geometry::TriMesh::new(
                 skin.clone(),
                 model.skin.mesh.triangles.clone(),
             ));
             let dips: Vec<DVec3> = crate::model::containment::skin_dips(
                 &skin,
-                &meshes,
+                &firm,
                 options.margin,
                 crate::model::containment::DIP_REACH_M,
             )
@@ -331,10 +329,10 @@ pub fn walk(
             .filter(|d| d.depth < DIP_PUSH_M && envelope.exposed(d.vertex as usize))
             .map(|d| d.point)
             .collect();
-            // Where they reach through it (the flank over the barrel as the stifle swings
-            // forward, the front of a flexed fetlock), the skin is pushed out over them,
-            // then mended around what was pushed with the pushed vertices held.
-            let points: Vec<&[DVec3]> = components
+            // Where they reach through it (the front of a flexed fetlock, the point of
+            // the elbow), the skin is pushed out over them, then mended around what was
+            // pushed with the pushed vertices held.
+            let points: Vec<&[DVec3]> = firm
                 .iter()
                 .map(|m| &m.positions[..])
                 .chain([&dips[..]])
@@ -366,11 +364,28 @@ pub fn walk(
                 }
             };
             deform_ms.push(start.elapsed().as_secs_f64() * 1e3);
-            // How far the components reach through the skin as it is written, both ways.
             let written = crate::geometry::side::SurfaceSide::new(&crate::geometry::TriMesh::new(
                 skin.clone(),
                 model.skin.mesh.triangles.clone(),
             ));
+            // The soft tissue gives way to the skin as it is written: where the stifle
+            // swings forward the skin over it follows the patella 6-7 cm into the belly's
+            // mass, and no push of the skin along its normal gets it out without tearing.
+            for (t, tissue) in tissues.iter_mut().zip(&model.tissues) {
+                let centre = world
+                    .get(tissue.segment)
+                    .map_or(tissue.center, |w| w.transform_point3(tissue.center));
+                crate::geometry::cover::tuck(&written, t, centre, TUCK_M, TUCK_REACH_M);
+            }
+            let components: Vec<crate::geometry::TriMesh> =
+                bones.into_iter().chain(tissues).chain(muscles).collect();
+            let parts: Vec<(&str, &crate::geometry::TriMesh)> = rigid_names
+                .iter()
+                .chain(&muscle_names)
+                .zip(&components)
+                .map(|(n, m)| (n.as_str(), m))
+                .collect();
+            // How far the components reach through the skin as it is written, both ways.
             qualities.push(quality);
             outside.add(k, crate::model::containment::outside_of(&written, &parts));
             inside.add(k, crate::model::containment::skin_inside(&written, &parts));
@@ -384,6 +399,12 @@ pub fn walk(
                 ));
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
+            clip.tissues.push(
+                components[model.bones.len()..rigid_names.len()]
+                    .iter()
+                    .map(|m| m.positions.iter().map(|p| *p - shift).collect())
+                    .collect(),
+            );
             clip.muscles.push(
                 components[rigid_names.len()..]
                     .iter()

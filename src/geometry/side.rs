@@ -41,6 +41,11 @@ impl SurfaceSide {
         &self.positions
     }
 
+    /// The surface's triangles.
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
     /// The surface's vertex normals (unit, area-weighted).
     pub fn normals(&self) -> &[DVec3] {
         &self.normals
@@ -98,6 +103,18 @@ impl SurfaceSide {
             weights: w,
         };
         Some((c.distance, near, (p - c.point).dot(normal) > 0.0))
+    }
+
+    /// Whether `p` is outside the surface by ray crossings alone (where the surface runs
+    /// through itself, a point between the two sheets counts as outside too).
+    pub fn outside(&self, p: DVec3) -> bool {
+        self.crossings(p).is_multiple_of(2)
+    }
+
+    /// Distance along the ray from `p` in direction `dir` (unit) to the first triangle it
+    /// meets within `max`: from outside, where it enters the surface's outer envelope.
+    pub fn first_hit(&self, p: DVec3, dir: DVec3, max: f64) -> Option<f64> {
+        self.bvh.cast_ray(p, dir, 0.0, max).map(|h| h.t)
     }
 
     /// Whether vertex `v` of the surface is on its outer envelope: not enclosed by another

@@ -167,6 +167,33 @@ pub fn cover_skin(model: &mut Canonical) -> Covered {
         .map(|m| m.positions)
         .collect();
     let views: Vec<&[DVec3]> = parts.iter().map(|p| &p[..]).collect();
+    push_over(model, &views, CoverOptions::default())
+}
+
+/// Pushes `model`'s skin out where it creases into a bone or muscle between the
+/// component's vertices ([`skin_dips`]; [`cover_skin`] sees only the vertices): the
+/// sternal ends of the ribs behind the elbow, long thin triangles under the girth's
+/// groove, stood up to 22 mm out of the tape pony's rest skin. Marker positions move
+/// with their vertices.
+pub fn cover_dips(model: &mut Canonical) -> Covered {
+    let firm: Vec<crate::geometry::TriMesh> = model
+        .bone_meshes_world()
+        .into_iter()
+        .chain(model.muscle_meshes_world())
+        .collect();
+    let meshes: Vec<&crate::geometry::TriMesh> = firm.iter().collect();
+    let options = CoverOptions::default();
+    let side = SurfaceSide::new(&model.skin.mesh);
+    let points: Vec<DVec3> = skin_dips(side.positions(), &meshes, options.margin, DIP_REACH_M)
+        .into_iter()
+        .filter(|d| side.exposed(d.vertex as usize))
+        .map(|d| d.point)
+        .collect();
+    push_over(model, &[&points], options)
+}
+
+/// [`cover`] of `model`'s skin over `points`, the markers moved with their vertices.
+fn push_over(model: &mut Canonical, points: &[&[DVec3]], options: CoverOptions) -> Covered {
     let mesh = &mut model.skin.mesh;
     let before = mesh.positions.clone();
     let neighbours = mesh.vertex_neighbours();
@@ -174,8 +201,8 @@ pub fn cover_skin(model: &mut Canonical) -> Covered {
         &mesh.triangles,
         &neighbours,
         &mut mesh.positions,
-        &views,
-        CoverOptions::default(),
+        points,
+        options,
     );
     for k in &mut model.markers {
         let v = k.vertex as usize;

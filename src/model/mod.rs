@@ -87,6 +87,9 @@ impl Tissue {
     }
 }
 
+/// Vertices around and bands of [`Canonical::soft_tissue_meshes_at`].
+pub const SOFT_TISSUE_MESH: (usize, usize) = (48, 24);
+
 /// A skin vertex that follows an underlying component (§2 feature vertices).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Feature {
@@ -395,5 +398,20 @@ impl Canonical {
                 .unwrap_or(&self.segments[t.segment].world_from_segment)
         };
         self.tissues.iter().map(|t| t.mesh(&w(t), 24, 12)).collect()
+    }
+
+    /// Tissue ellipsoid meshes fine enough to give way to the skin (an animation's
+    /// tissue, about 3 cm between vertices on the belly) with the segments at `world`.
+    pub fn soft_tissue_meshes_at(&self, world: &[DAffine3]) -> Vec<TriMesh> {
+        let w = |t: &Tissue| {
+            *world
+                .get(t.segment)
+                .unwrap_or(&self.segments[t.segment].world_from_segment)
+        };
+        let (around, rings) = SOFT_TISSUE_MESH;
+        self.tissues
+            .iter()
+            .map(|t| t.mesh(&w(t), around, rings))
+            .collect()
     }
 }
