@@ -142,14 +142,14 @@ pub fn tuck(
     // How far a point must move toward `centre` to lie `margin` under the surface, and
     // where the closest point's normal would take it instead when it is just inside.
     let short = |p: DVec3| -> Option<(f64, DVec3)> {
-        let near = side.nearest(p, reach)?;
+        let near = side.closest_unsigned(p, reach)?;
         let to = centre - p;
         let dir = to.normalize_or_zero();
         if side.outside(p) {
             if let Some(t) = side.first_hit(p, dir, to.length()) {
                 return Some((t + margin, p + dir * (t + margin)));
             }
-        } else if near.distance <= -margin {
+        } else if near.distance >= margin {
             return None;
         }
         let [a, b, c] = side.triangles()[near.triangle].map(|i| i as usize);
@@ -171,17 +171,13 @@ pub fn tuck(
             *t = true;
         }
     }
-    // Only triangles with a corner near the surface can come out between corners.
-    let near: Vec<bool> = part
-        .positions
-        .par_iter()
-        .map(|p| side.nearest(*p, reach.min(NEAR_M)).is_some())
-        .collect();
+    // Only triangles with a corner that gave way can come out between corners: the skin
+    // came into the part there, and may be creased across it.
     for _ in 0..TUCK_ROUNDS {
         let deeper: Vec<(u32, f64)> = part
             .triangles
             .par_iter()
-            .filter(|t| t.iter().any(|&v| near[v as usize]))
+            .filter(|t| t.iter().any(|&v| touched[v as usize]))
             .flat_map_iter(|t| {
                 let [a, b, c] = t.map(|v| part.positions[v as usize]);
                 let need = [
@@ -231,10 +227,6 @@ pub fn tuck(
     }
     touched.iter().filter(|t| **t).count()
 }
-
-/// Corners farther than this from the surface cannot bring a soft part's triangle out
-/// between them, metres.
-const NEAR_M: f64 = 0.03;
 
 /// Rounds of averaging that turn the vertex normals of a pushed region into the
 /// directions it is pushed along.

@@ -105,6 +105,12 @@ impl SurfaceSide {
         Some((c.distance, near, (p - c.point).dot(normal) > 0.0))
     }
 
+    /// The closest point on the surface to `p` within `reach`, its distance left unsigned
+    /// (no ray is cast: [`SurfaceSide::outside`] tells the side where that matters).
+    pub fn closest_unsigned(&self, p: DVec3, reach: f64) -> Option<Nearest> {
+        self.closest(p, reach).map(|(_, near, _)| near)
+    }
+
     /// Whether `p` is outside the surface by ray crossings alone (where the surface runs
     /// through itself, a point between the two sheets counts as outside too).
     pub fn outside(&self, p: DVec3) -> bool {
