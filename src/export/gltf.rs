@@ -190,6 +190,12 @@ impl Animation {
 /// inner thigh sweeps through the belly tissue a push along its normal only tears it.
 const DIP_PUSH_M: f64 = 0.01;
 
+/// Points along the bones' long edges this far apart join their vertices in pushing the
+/// skin out, metres: a rib's long thin triangles cross the skin behind the elbow with
+/// every rib vertex under it (16 pixels of rib in three.js; 1.5 cm apart: 4). The
+/// muscles' edges too took the semitendinosus away but tore 9 edges of the canonical's.
+const EDGE_SPACING_M: f64 = 0.01;
+
 /// How far under the skin soft tissue is drawn where the skin comes into it, metres.
 const TUCK_M: f64 = 0.001;
 
@@ -332,10 +338,14 @@ pub fn walk(
             // Where they reach through it (the front of a flexed fetlock, the point of
             // the elbow), the skin is pushed out over them, then mended around what was
             // pushed with the pushed vertices held.
+            let along: Vec<DVec3> = bones
+                .iter()
+                .flat_map(|m| m.edge_points(EDGE_SPACING_M))
+                .collect();
             let points: Vec<&[DVec3]> = firm
                 .iter()
                 .map(|m| &m.positions[..])
-                .chain([&dips[..]])
+                .chain([&dips[..], &along[..]])
                 .collect();
             let covered = cover(
                 &model.skin.mesh.triangles,

@@ -159,6 +159,29 @@ impl TriMesh {
             .collect()
     }
 
+    /// Points along every edge longer than `spacing`, at most `spacing` apart (the ends
+    /// left out: they are vertices). A thin part's long triangles (a rib) can cross a
+    /// surface with every vertex on one side of it; these points find where.
+    pub fn edge_points(&self, spacing: f64) -> Vec<DVec3> {
+        let mut points = Vec::new();
+        if !(spacing.is_finite() && spacing > 0.0) {
+            return points;
+        }
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                // Each edge once: shared edges run both ways between two triangles.
+                if a > b {
+                    continue;
+                }
+                let (p, q) = (self.positions[a as usize], self.positions[b as usize]);
+                let n = (p.distance(q) / spacing).ceil() as usize;
+                points.extend((1..n).map(|i| p.lerp(q, i as f64 / n as f64)));
+            }
+        }
+        points
+    }
+
     /// Each vertex's neighbours through triangle edges, sorted and without duplicates.
     pub fn vertex_neighbours(&self) -> Vec<Vec<u32>> {
         let mut nb: Vec<Vec<u32>> = vec![Vec::new(); self.positions.len()];
@@ -338,6 +361,23 @@ impl TriMesh {
 mod tests {
     use super::*;
     use crate::geometry::shapes;
+
+    #[test]
+    fn long_edges_get_points_at_most_a_spacing_apart_and_short_ones_none() {
+        let m = TriMesh::new(
+            vec![
+                DVec3::ZERO,
+                DVec3::new(0.1, 0.0, 0.0),
+                DVec3::new(0.0, 0.005, 0.0),
+            ],
+            vec![[0, 1, 2]],
+        );
+        let p = m.edge_points(0.03);
+        // 0.1 m edge: 3 points inside it; the hypotenuse (just over 0.1 m): 3; 5 mm: none.
+        assert_eq!(p.len(), 6, "{p:?}");
+        assert!(p.iter().all(|q| q.y <= 0.005 && q.x > 0.0 && q.x < 0.1));
+        assert!(m.edge_points(0.0).is_empty() && m.edge_points(f64::NAN).is_empty());
+    }
 
     #[test]
     fn ellipsoid_is_closed_manifold_and_has_the_right_volume() {
