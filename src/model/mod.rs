@@ -392,26 +392,29 @@ impl Canonical {
 
     /// Tissue ellipsoid meshes with the segments at `world` (one transform per segment).
     pub fn tissue_meshes_at(&self, world: &[DAffine3]) -> Vec<TriMesh> {
-        let w = |t: &Tissue| {
-            *world
-                .get(t.segment)
-                .unwrap_or(&self.segments[t.segment].world_from_segment)
-        };
-        self.tissues.iter().map(|t| t.mesh(&w(t), 24, 12)).collect()
+        self.tissue_meshes_with(world, (24, 12))
     }
 
     /// Tissue ellipsoid meshes fine enough to give way to the skin (an animation's
     /// tissue, about 3 cm between vertices on the belly) with the segments at `world`.
     pub fn soft_tissue_meshes_at(&self, world: &[DAffine3]) -> Vec<TriMesh> {
-        let w = |t: &Tissue| {
-            *world
-                .get(t.segment)
-                .unwrap_or(&self.segments[t.segment].world_from_segment)
-        };
-        let (around, rings) = SOFT_TISSUE_MESH;
+        self.tissue_meshes_with(world, SOFT_TISSUE_MESH)
+    }
+
+    /// Tissue ellipsoid meshes of `(around, rings)` with the segments at `world`.
+    fn tissue_meshes_with(
+        &self,
+        world: &[DAffine3],
+        (around, rings): (usize, usize),
+    ) -> Vec<TriMesh> {
         self.tissues
             .iter()
-            .map(|t| t.mesh(&w(t), around, rings))
+            .map(|t| {
+                let w = world
+                    .get(t.segment)
+                    .unwrap_or(&self.segments[t.segment].world_from_segment);
+                t.mesh(w, around, rings)
+            })
             .collect()
     }
 }
