@@ -59,11 +59,23 @@ pub fn girth(model: &Canonical, id: &str) -> Option<f64> {
 
 /// Girth `id` on `skin`, at the landmarks at `position`.
 pub fn girth_at(position: &dyn Fn(&str) -> Option<DVec3>, skin: &TriMesh, id: &str) -> Option<f64> {
+    girth_over(position, skin, &[], id)
+}
+
+/// [`girth_at`] with the tape over the sections of `under` too
+/// ([`section_perimeter_over`]): the girth of the skin once it is pushed over them.
+pub fn girth_over(
+    position: &dyn Fn(&str) -> Option<DVec3>,
+    skin: &TriMesh,
+    under: &[TriMesh],
+    id: &str,
+) -> Option<f64> {
     if skin.triangles.is_empty() {
         return None;
     }
     let (point, normal, radius) = girth_station_at(position, id)?;
-    section_perimeter(skin, point, normal, radius)
+    let push = crate::geometry::cover::CoverOptions::default();
+    section_perimeter_over(skin, under, push, point, normal, radius)
 }
 
 /// Where girth `id` is taken on `model`: a point of the section's plane, its normal, and
@@ -106,7 +118,68 @@ fn girth_station_at(
 /// Perimeter of the convex hull of the skin's section by the plane through `point` with
 /// `normal`, keeping section points within `radius` of `point`.
 pub fn section_perimeter(mesh: &TriMesh, point: DVec3, normal: DVec3, radius: f64) -> Option<f64> {
+    let push = crate::geometry::cover::CoverOptions::default();
+    section_perimeter_over(mesh, &[], push, point, normal, radius)
+}
+
+/// [`section_perimeter`] of `mesh` with a tape that also passes over the bones and
+/// muscles `under` where they reach through it, as it passes over the skin pushed over
+/// them ([`crate::geometry::cover`] with `push`): a part's vertex `h` outside the skin
+/// (by the skin's normal at its closest point, so `mesh` may be a band of the skin about
+/// the section), `d` off the plane, raises the skin in the plane by `h + push.margin -
+/// push.slope × d`.
+pub fn section_perimeter_over(
+    mesh: &TriMesh,
+    under: &[TriMesh],
+    push: crate::geometry::cover::CoverOptions,
+    point: DVec3,
+    normal: DVec3,
+    radius: f64,
+) -> Option<f64> {
     let n = normal.normalize_or(DVec3::Z);
+    let u = n.any_orthonormal_vector();
+    let v = n.cross(u);
+    let mut pts = section_points(mesh, point, n, radius);
+    if pts.len() < 3 {
+        return None;
+    }
+    // Farther off the plane than this a part cannot raise the skin in it.
+    let slab = push.reach / push.slope.max(1e-3);
+    let near: Vec<DVec3> = under
+        .iter()
+        .flat_map(|m| m.positions.iter().copied())
+        .filter(|p| (*p - point).dot(n).abs() < slab && p.distance(point) < radius)
+        .collect();
+    if !near.is_empty() {
+        let side = crate::geometry::side::SurfaceSide::new(mesh);
+        for p in near {
+            let Some(c) = side.closest_unsigned(p, push.reach) else {
+                continue;
+            };
+            let (q, out) = (side.point(&c), side.normal_at(&c));
+            let d = (q - point).dot(n).abs();
+            let rise = (p - q).dot(out) + push.margin - push.slope * d;
+            if rise > 0.0 {
+                let x = q - point;
+                let along = DVec2::new(out.dot(u), out.dot(v)).normalize_or_zero();
+                pts.push(DVec2::new(x.dot(u), x.dot(v)) + along * rise);
+            }
+        }
+    }
+    let hull = convex_hull(pts);
+    if hull.len() < 3 {
+        return None;
+    }
+    Some(
+        (0..hull.len())
+            .map(|i| hull[i].distance(hull[(i + 1) % hull.len()]))
+            .sum(),
+    )
+}
+
+/// Where `mesh`'s edges cross the plane through `point` with unit `n`, within `radius`
+/// of `point`, in a frame of the plane fixed by `n`.
+fn section_points(mesh: &TriMesh, point: DVec3, n: DVec3, radius: f64) -> Vec<DVec2> {
     let u = n.any_orthonormal_vector();
     let v = n.cross(u);
     let mut pts: Vec<DVec2> = Vec::new();
@@ -124,15 +197,7 @@ pub fn section_perimeter(mesh: &TriMesh, point: DVec3, normal: DVec3, radius: f6
             }
         }
     }
-    let hull = convex_hull(pts);
-    if hull.len() < 3 {
-        return None;
-    }
-    Some(
-        (0..hull.len())
-            .map(|i| hull[i].distance(hull[(i + 1) % hull.len()]))
-            .sum(),
-    )
+    pts
 }
 
 /// Andrew's monotone chain.
@@ -179,5 +244,26 @@ mod tests {
         ];
         let h = convex_hull(pts);
         assert_eq!(h.len(), 4);
+    }
+
+    #[test]
+    fn a_tape_passes_over_a_part_through_the_section_and_not_over_one_beside_it() {
+        use crate::geometry::shapes::ellipsoid;
+        use std::f64::consts::PI;
+        // A body of radius 0.5 m cut across its long axis: 2π·0.5 m around.
+        let body = ellipsoid(DVec3::ZERO, DVec3::new(0.5, 0.5, 2.0), 256, 64);
+        let alone = section_perimeter(&body, DVec3::ZERO, DVec3::Z, 1.0).expect("section");
+        assert!((alone - PI).abs() < 0.002, "{alone}");
+        // A rib 0.1 m out of the side, in the plane, lengthens the tape by its detour.
+        let rib = ellipsoid(DVec3::new(0.55, 0.0, 0.0), DVec3::splat(0.05), 24, 12);
+        let push = crate::geometry::cover::CoverOptions::default();
+        let over = section_perimeter_over(&body, &[rib], push, DVec3::ZERO, DVec3::Z, 1.0)
+            .expect("section");
+        assert!(over > alone + 0.01, "{over} against {alone}");
+        // The same part 0.3 m along the body, out of the plane, is not under the tape.
+        let beside = ellipsoid(DVec3::new(0.55, 0.0, 0.3), DVec3::splat(0.05), 24, 12);
+        let not = section_perimeter_over(&body, &[beside], push, DVec3::ZERO, DVec3::Z, 1.0)
+            .expect("section");
+        assert_eq!(not, alone);
     }
 }

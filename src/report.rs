@@ -588,6 +588,9 @@ pub struct Timings {
     pub components: f64,
     /// The skin morph (§4): zone systems factorised, solved and evaluated.
     pub skin: f64,
+    /// The components settled inside the skin ([`crate::model::containment::settle`]).
+    #[serde(default)]
+    pub settle: f64,
     /// This report: residuals, leave-one-out morphs, re-measurement.
     pub report: f64,
     /// The rest state (§7): the horse stood as the canonical stands, skin included.
@@ -688,6 +691,10 @@ pub struct MorphReport {
     /// screen's background morphs, where its third of a second would slow every capture.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub components_outside: Option<crate::model::containment::ComponentsOutside>,
+    /// How the components were settled inside the morphed skin before it was measured
+    /// ([`crate::model::containment::settle`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settled: Option<crate::model::containment::Settled>,
     /// For tape input: how many morphs the fit to the sheet ran
     /// ([`crate::morph::sheet_fit`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -796,8 +803,8 @@ impl MorphReport {
         let t = &self.timings_ms;
         let _ = writeln!(
             s,
-            "timings: components {:.1} ms, skin {:.1} ms, report {:.1} ms, rest state {:.1} ms, total {:.0} ms",
-            t.components, t.skin, t.report, t.rest, t.total
+            "timings: components {:.1} ms, skin {:.1} ms, settle {:.1} ms, report {:.1} ms, rest state {:.1} ms, total {:.0} ms",
+            t.components, t.skin, t.settle, t.report, t.rest, t.total
         );
         if self.weight.is_none() && self.body_length_m < crate::weight::MIN_BODY_LENGTH_M {
             let _ = writeln!(
@@ -821,6 +828,9 @@ impl MorphReport {
         }
         if let Some(o) = &self.components_outside {
             let _ = writeln!(s, "components outside the skin: {}", o.describe());
+        }
+        if let Some(c) = &self.settled {
+            let _ = writeln!(s, "components settled inside the skin: {}", c.describe());
         }
         let q = &self.skin_quality;
         let _ = writeln!(
@@ -988,15 +998,46 @@ pub enum Input {
     Tape(Vec<Option<f64>>),
 }
 
+/// How far a morph is taken before it is reported on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Finish {
+    /// For the files: the components settled inside the skin
+    /// ([`crate::model::containment::settle`], about half a second).
+    Settled,
+    /// The capture screen's morph after each point, which only the residuals and the
+    /// picture need: the skin as interpolated.
+    Preview,
+}
+
 /// Morphs `canonical` to `input` (named `source` in the report) with the skin
-/// interpolants `rbf`, and reports on the fit: the library side of `canter morph`, also
-/// run by the capture workflow after each point.
+/// interpolants `rbf`, its components settled inside its skin, and reports on the fit:
+/// the library side of `canter morph` ([`morph_input_to`] with [`Finish::Settled`]).
 pub fn morph_input(
     canonical: &Canonical,
     rbf: &SkinRbf,
     input: &Input,
     source: &str,
     skin_setup_ms: f64,
+) -> anyhow::Result<MorphRun> {
+    morph_input_to(
+        canonical,
+        rbf,
+        input,
+        source,
+        skin_setup_ms,
+        Finish::Settled,
+    )
+}
+
+/// [`morph_input`] taken as far as `finish`: the capture workflow's morph after each
+/// point is a [`Finish::Preview`].
+pub fn morph_input_to(
+    canonical: &Canonical,
+    rbf: &SkinRbf,
+    input: &Input,
+    source: &str,
+    skin_setup_ms: f64,
+    finish: Finish,
 ) -> anyhow::Result<MorphRun> {
     let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
     let flagging = Flagging::default();
@@ -1018,6 +1059,10 @@ pub fn morph_input(
     let t = std::time::Instant::now();
     let mended = morph::morph_skin(rbf, &mut m).context("cannot morph the skin")?;
     timings.skin = skin_setup_ms + ms(t);
+    let t = std::time::Instant::now();
+    let settled =
+        (finish == Finish::Settled).then(|| crate::model::containment::settle(&mut m.model));
+    timings.settle = ms(t);
     let t = std::time::Instant::now();
     let (markers, measurements) = match &tape {
         None => (marker_fits(canonical, rbf, &m, flagging), Vec::new()),
@@ -1070,6 +1115,7 @@ pub fn morph_input(
         posture: posture_of(&m, canonical),
         skin_quality: mended.quality,
         components_outside: None,
+        settled,
         sheet_fit_steps: steps,
         weight: weight_of(&m, tape.as_ref().map(|(v, _)| v.as_slice())),
     };

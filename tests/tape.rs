@@ -90,6 +90,35 @@ fn the_bundled_pony_sheet_is_met_on_the_skin() {
 }
 
 #[test]
+fn a_tape_morphs_components_stay_inside_its_skin_as_measured_and_at_rest() {
+    // The bundled pony's barrel tissue stood 19.7 mm out of its morphed skin and its 6th
+    // ribs 15 mm; a draft sheet's 6th ribs 19.6 mm, its rest state's 8th 21.7 mm.
+    let pony = canter::input::load_tape(&root().join("protocols/examples/pony-tape.csv"))
+        .expect("pony sheet");
+    let draft = "id,value,unit\nwithers_height,165,cm\nbody_length,175,cm\nheart_girth,215,cm\n\
+                 fore_cannon_circumference,27,cm\nchest_width,50,cm\nhead_length,65,cm\n\
+                 neck_length,80,cm\ncroup_height,165,cm\nhip_width,62,cm\n";
+    let draft = canter::input::parse_tape(draft, "draft.csv".as_ref()).expect("sheet");
+    for (name, sheet) in [("pony", pony), ("draft", draft)] {
+        let values: Vec<Option<f64>> = sheet.iter().map(|(_, v)| v).collect();
+        let mut run =
+            canter::report::morph_input(canonical(), rbf(), &Input::Tape(values), name, 0.0)
+                .expect("tape morph");
+        run.report.measure_components(&run.morph.model);
+        let o = run.report.components_outside.as_ref().expect("measured");
+        let limit = canter::model::containment::LIMIT_MM;
+        assert!(o.max_mm <= limit, "{name} as measured: {}", o.describe());
+        let settled = run.report.settled.as_ref().expect("settled");
+        assert!(run.report.text().contains(&settled.describe()));
+        // The tape passes over what the skin was pushed over: still met.
+        assert_met(&run.report, 0.5, 0.5, name);
+        let rest = canter::morph::rest::rest_state(canonical(), rbf(), &run.morph).expect("rest");
+        let o = canter::model::containment::components_outside(&rest);
+        assert!(o.max_mm <= limit, "{name} at rest: {}", o.describe());
+    }
+}
+
+#[test]
 fn sheets_of_three_nine_and_thirty_measurements_off_the_presets_are_met() {
     let nine = owners_nine();
     assert_eq!(nine.len(), 9);

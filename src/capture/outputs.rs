@@ -67,7 +67,7 @@ pub fn session_outputs(
     let mut report = run.report.clone();
     report.measure_components(&run.morph.model);
     let t = &report.timings_ms;
-    report.timings_ms.total = t.components + t.skin + t.report;
+    report.timings_ms.total = t.components + t.skin + t.settle + t.report;
     files.push((
         "report.json".into(),
         serde_json::to_string_pretty(&report)?.into_bytes(),

@@ -7,7 +7,7 @@ use super::session::Session;
 use crate::model::Canonical;
 use crate::morph::MorphError;
 use crate::morph::skin::{SkinOptions, SkinRbf};
-use crate::report::{Input, MorphRun, morph_input};
+use crate::report::{Finish, Input, MorphRun, morph_input_to};
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::thread::JoinHandle;
@@ -141,9 +141,20 @@ impl Worker {
                     }
                     let t = Instant::now();
                     let result = match &rbf {
-                        Ok(rbf) => morph_input(&canonical, rbf, &job.input, "capture", 0.0)
-                            .map(Box::new)
-                            .map_err(|e| NoFit::of(&e)),
+                        Ok(rbf) => morph_input_to(
+                            &canonical,
+                            rbf,
+                            &job.input,
+                            "capture",
+                            0.0,
+                            if job.outputs.is_some() {
+                                Finish::Settled
+                            } else {
+                                Finish::Preview
+                            },
+                        )
+                        .map(Box::new)
+                        .map_err(|e| NoFit::of(&e)),
                         Err(e) => Err(NoFit::Failed(format!(
                             "cannot build the skin interpolants: {e}"
                         ))),

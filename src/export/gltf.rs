@@ -228,11 +228,9 @@ pub fn normalised(
     let rbf = SkinRbf::new(canonical, SkinOptions::paper(canonical))?;
     let (mut rested, mut change) = crate::anim::rest::normalise(model, canonical, &rbf)?;
     // The walk pushes each frame's skin out only as far as a pose brings the components
-    // through; where they stand through at rest (the demo pony's barrel tissue, 19.7 mm),
-    // the rest skin is pushed out first.
-    change.skin_pushed_mm = crate::model::containment::cover_skin(&mut rested).max_push_mm;
-    let dips = crate::model::containment::cover_dips(&mut rested).max_push_mm;
-    change.skin_pushed_mm = change.skin_pushed_mm.max(dips);
+    // through; where they stand through at rest (the ribs of a tape pony read from an
+    // older morphed.glb, 15 mm), they are settled first.
+    change.skin_pushed_mm = crate::model::containment::settle(&mut rested).skin_pushed_mm;
     Ok((rested, change))
 }
 

@@ -139,6 +139,12 @@ impl SurfaceSide {
         a * near.weights.x + b * near.weights.y + c * near.weights.z
     }
 
+    /// The surface's interpolated normal (unit) at the point `near` names.
+    pub fn normal_at(&self, near: &Nearest) -> DVec3 {
+        let [a, b, c] = self.triangles[near.triangle].map(|i| self.normals[i as usize]);
+        (a * near.weights.x + b * near.weights.y + c * near.weights.z).normalize_or_zero()
+    }
+
     /// `p`'s signed distance (positive outside) within `reach`.
     pub fn signed(&self, p: DVec3, reach: f64) -> Option<f64> {
         self.nearest(p, reach).map(|n| n.distance)

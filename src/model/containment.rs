@@ -176,20 +176,169 @@ pub fn cover_skin(model: &mut Canonical) -> Covered {
 /// groove, stood up to 22 mm out of the tape pony's rest skin. Marker positions move
 /// with their vertices.
 pub fn cover_dips(model: &mut Canonical) -> Covered {
-    let firm: Vec<crate::geometry::TriMesh> = model
+    let options = CoverOptions::default();
+    let side = SurfaceSide::new(&model.skin.mesh);
+    let points = exposed_dips(&side, &firm_meshes(model), options.margin);
+    push_over(model, &[&points], options)
+}
+
+/// `model`'s bones and muscles as they stand, world frame: what the skin is pushed over.
+pub fn firm_meshes(model: &Canonical) -> Vec<crate::geometry::TriMesh> {
+    model
         .bone_meshes_world()
         .into_iter()
         .chain(model.muscle_meshes_world())
-        .collect();
+        .collect()
+}
+
+/// The points of `firm` nearest the skin vertices on the outer envelope of `side` that
+/// lie inside one of them or less than `margin` outside ([`skin_dips`]).
+fn exposed_dips(side: &SurfaceSide, firm: &[crate::geometry::TriMesh], margin: f64) -> Vec<DVec3> {
     let meshes: Vec<&crate::geometry::TriMesh> = firm.iter().collect();
-    let options = CoverOptions::default();
-    let side = SurfaceSide::new(&model.skin.mesh);
-    let points: Vec<DVec3> = skin_dips(side.positions(), &meshes, options.margin, DIP_REACH_M)
+    skin_dips(side.positions(), &meshes, margin, DIP_REACH_M)
         .into_iter()
         .filter(|d| side.exposed(d.vertex as usize))
         .map(|d| d.point)
-        .collect();
-    push_over(model, &[&points], options)
+        .collect()
+}
+
+/// How a model's components were settled inside its skin ([`settle`]).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Settled {
+    /// Largest distance a tissue ellipsoid's surface was drawn in, millimetres.
+    pub tissue_drawn_in_mm: f64,
+    /// The tissues drawn in, by name.
+    #[serde(default)]
+    pub tissues: Vec<String>,
+    /// Largest push of a skin vertex over a bone or muscle, millimetres.
+    pub skin_pushed_mm: f64,
+}
+
+impl Settled {
+    /// One line for a person: `tissue drawn in up to 29.4 mm (barrel, belly); skin pushed
+    /// out up to 16.5 mm over bones and muscles`.
+    pub fn describe(&self) -> String {
+        let tissue = if self.tissues.is_empty() {
+            "no tissue drawn in".to_string()
+        } else {
+            format!(
+                "tissue drawn in up to {:.1} mm ({})",
+                self.tissue_drawn_in_mm,
+                self.tissues.join(", ")
+            )
+        };
+        format!(
+            "{tissue}; skin pushed out up to {:.1} mm over bones and muscles",
+            self.skin_pushed_mm
+        )
+    }
+}
+
+/// Settles `model`'s components inside its skin as they stand: each tissue ellipsoid
+/// gives way to the skin ([`fit_tissues`]: the fat and viscera under a coat take its
+/// shape, and their radii are the morph's least certain numbers), then the skin is
+/// pushed over the bones and muscles still through it (their vertices, and where it
+/// creases into one between them: [`cover_dips`]). A tape fit's skin barely moves: the
+/// tissue gives way first.
+pub fn settle(model: &mut Canonical) -> Settled {
+    if model.skin.mesh.triangles.is_empty() {
+        return Settled::default();
+    }
+    let options = CoverOptions::default();
+    // The tissue gives way without moving the skin: one view of it serves both steps.
+    let side = SurfaceSide::new(&model.skin.mesh);
+    let (tissue_drawn_in_mm, tissues) = fit_tissues_under(&side, model, options.margin);
+    let firm = firm_meshes(model);
+    let dips = exposed_dips(&side, &firm, options.margin);
+    let mut views: Vec<&[DVec3]> = firm.iter().map(|m| &m.positions[..]).collect();
+    views.push(&dips);
+    let pushed = push_over(model, &views, options).max_push_mm;
+    Settled {
+        tissue_drawn_in_mm,
+        tissues,
+        skin_pushed_mm: pushed,
+    }
+}
+
+/// Rounds of [`fit_tissues`]: an oblique reach shares its correction among the axes, so
+/// one round draws it in part of the way.
+const TISSUE_ROUNDS: usize = 6;
+
+/// Draws each tissue ellipsoid of `model` in along its own axes until its surface lies
+/// `margin` metres inside the skin and no exposed skin vertex is inside it: the largest
+/// draw (millimetres) and the names of the tissues drawn in. A reach outside is shared
+/// among the axes by how much of the radius to the point each spans, so the ellipsoid
+/// keeps its shape where the skin leaves it room; the centre stays.
+pub fn fit_tissues(model: &mut Canonical, margin: f64) -> (f64, Vec<String>) {
+    if model.skin.mesh.triangles.is_empty() {
+        return (0.0, Vec::new());
+    }
+    fit_tissues_under(&SurfaceSide::new(&model.skin.mesh), model, margin)
+}
+
+/// [`fit_tissues`] under the skin `side` is built on (`model`'s, as it stands).
+fn fit_tissues_under(side: &SurfaceSide, model: &mut Canonical, margin: f64) -> (f64, Vec<String>) {
+    // Whether each skin vertex is on the outer envelope, found when first asked.
+    let mut exposed: Vec<Option<bool>> = vec![None; side.positions().len()];
+    let world = model.rest_transforms();
+    let mut most = 0.0f64;
+    let mut names = Vec::new();
+    for tissue in &mut model.tissues {
+        let Some(w) = world.get(tissue.segment) else {
+            continue;
+        };
+        let axes = w.matrix3 * glam::DMat3::from_quat(tissue.rotation);
+        if axes.determinant().abs() < 1e-12 {
+            continue;
+        }
+        let from_world = axes.inverse();
+        let centre = w.transform_point3(tissue.center);
+        let start = tissue.radii;
+        for _ in 0..TISSUE_ROUNDS {
+            let radii = tissue.radii;
+            // Per axis, the least log factor any point asks for.
+            let mut shrink = DVec3::ZERO;
+            let mut ask = |q: DVec3, factor: f64| {
+                let r2 = q.length_squared();
+                if r2 < 1e-18 || factor >= 1.0 {
+                    return;
+                }
+                let f = factor.max(0.5).ln();
+                shrink = shrink.min(q * q / r2 * f);
+            };
+            for p in tissue.mesh(w, 24, 12).positions {
+                let Some(s) = side.signed(p, SEARCH_M) else {
+                    continue;
+                };
+                let r = (p - centre).length();
+                if s > -0.5 * margin && r > 1e-9 {
+                    ask(from_world * (p - centre), (r - s - margin) / r);
+                }
+            }
+            let (lo, hi) = (centre - axes.abs() * radii, centre + axes.abs() * radii);
+            for (v, p) in side.positions().iter().enumerate() {
+                if p.cmplt(lo).any() || p.cmpgt(hi).any() {
+                    continue;
+                }
+                let q = from_world * (*p - centre);
+                let e = (q / radii).length();
+                let r = (*p - centre).length();
+                if e < 1.0 && r > 1e-9 && *exposed[v].get_or_insert_with(|| side.exposed(v)) {
+                    ask(q, e * (1.0 - margin / r));
+                }
+            }
+            if shrink == DVec3::ZERO {
+                break;
+            }
+            tissue.radii = radii * DVec3::new(shrink.x.exp(), shrink.y.exp(), shrink.z.exp());
+        }
+        let drawn = (start - tissue.radii).max_element() * 1e3;
+        if drawn > 0.0 {
+            most = most.max(drawn);
+            names.push(tissue.name.clone());
+        }
+    }
+    (most, names)
 }
 
 /// [`cover`] of `model`'s skin over `points`, the markers moved with their vertices.
@@ -293,6 +442,47 @@ pub fn skin_dips(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tissue_swollen_through_the_skin_gives_way_to_it_and_the_others_stay() {
+        let mut m = crate::glb::test_canonical().clone();
+        let k = m
+            .tissues
+            .iter()
+            .position(|t| t.name == "barrel")
+            .expect("a barrel");
+        let reach = |m: &Canonical, name: &str| {
+            let side = SurfaceSide::new(&m.skin.mesh);
+            let k = m.tissues.iter().position(|t| t.name == name).expect(name);
+            let mesh = &m.tissue_meshes_world()[k];
+            mesh.positions
+                .iter()
+                .filter_map(|p| side.signed(*p, SEARCH_M))
+                .fold(f64::MIN, f64::max)
+        };
+        m.tissues[k].radii *= DVec3::new(1.25, 1.0, 1.1);
+        assert!(reach(&m, "barrel") > 0.03, "{}", reach(&m, "barrel"));
+        let before = m.tissues.clone();
+        let (drawn_mm, names) = fit_tissues(&mut m, 0.001);
+        assert!(names.contains(&"barrel".to_string()), "{names:?}");
+        assert!(drawn_mm > 30.0, "{drawn_mm}");
+        // Inside now, with the margin asked for (within a vertex's share of it).
+        let r = reach(&m, "barrel");
+        assert!(r < -0.0004, "the barrel still reaches {r} m");
+        // Drawn in along its axes, about its own centre, the short way most.
+        let (a, b) = (before[k].radii, m.tissues[k].radii);
+        assert_eq!(m.tissues[k].center, before[k].center);
+        assert!(b.cmplt(a + DVec3::splat(1e-12)).all(), "{a} -> {b}");
+        // Tissues the skin already held are left as they were.
+        for (t, was) in m.tissues.iter().zip(&before) {
+            if !names.contains(&t.name) {
+                assert_eq!(t.radii, was.radii, "{}", t.name);
+            }
+        }
+        // Settling it again finds nothing more to draw in.
+        let (again, _) = fit_tissues(&mut m, 0.001);
+        assert!(again < 0.5, "{again}");
+    }
 
     #[test]
     fn a_bone_moved_out_of_the_skin_is_found_by_name_and_distance() {

@@ -86,16 +86,21 @@ pub fn rest_components(m: &Canonical, canonical: &Canonical) -> Canonical {
 /// The rest state of the morph `m` of `canonical`, skin included, morphed with `rbf`
 /// (the interpolants of `canonical`). Markers pinned in the skin morph (`include_markers`)
 /// are pinned to their anchors here: the measured points belong to the captured posture.
+/// Its components are settled inside its skin as the morph's are
+/// ([`crate::model::containment::settle`]).
 pub fn rest_state(
     canonical: &Canonical,
     rbf: &SkinRbf,
     m: &ComponentMorph,
 ) -> Result<Canonical, SkinError> {
-    rest_model(canonical, rbf, &m.model)
+    let mut rest = rest_model(canonical, rbf, &m.model)?;
+    crate::model::containment::settle(&mut rest);
+    Ok(rest)
 }
 
 /// [`rest_state`] of a model already morphed (a `morphed.glb` read back): its components
-/// stood as the canonical stands, its skin morphed anew from their feature points.
+/// stood as the canonical stands, its skin morphed anew from their feature points (its
+/// components not yet settled inside it: [`crate::model::containment::settle`]).
 pub fn rest_model(
     canonical: &Canonical,
     rbf: &SkinRbf,

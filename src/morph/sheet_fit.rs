@@ -309,13 +309,20 @@ impl Stations {
         };
         let part = crate::geometry::TriMesh::new(positions.clone(), self.triangles.clone());
         let mut out = crate::measure::tape_at(&at, None);
+        // The skin is settled over the bones and muscles that reach through it
+        // (crate::model::containment::settle), so the tape passes over them.
+        let firm: Vec<crate::geometry::TriMesh> = if self.girths.contains(&true) {
+            crate::model::containment::firm_meshes(&m.model)
+        } else {
+            Vec::new()
+        };
         for ((o, t), g) in out
             .iter_mut()
             .zip(crate::protocol::tape())
             .zip(&self.girths)
         {
             if *g {
-                *o = crate::measure::girth_at(&at, &part, &t.id);
+                *o = crate::measure::girth_over(&at, &part, &firm, &t.id);
             }
         }
         Ok(out)
