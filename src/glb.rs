@@ -67,11 +67,12 @@ pub enum GlbError {
 /// canter reads back only files with every layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layers {
-    /// One mesh per bone, on its segment's node.
+    /// One mesh per bone, under a `bones` node (on its segment's copy there).
     pub bones: bool,
-    /// One mesh per muscle, on the node of the attachment it rides.
+    /// One mesh per muscle, under a `muscles` node (on the copy of the segment of the
+    /// attachment it rides).
     pub muscles: bool,
-    /// The tissue ellipsoids, on their segments' nodes.
+    /// The tissue ellipsoids, under a `tissue` node (on their segments' copies).
     pub tissue: bool,
     /// One empty node per marker, under a `markers` node.
     pub markers: bool,
@@ -961,6 +962,41 @@ pub fn write_with(model: &Canonical, clip: Option<&Clip>) -> Result<Vec<u8>, Glb
     write_layers(model, clip, Layers::ALL)
 }
 
+/// A layer of components under its own node in the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Group {
+    Bones,
+    Muscles,
+    Tissue,
+}
+
+impl Group {
+    /// The group node's name, which its segment copies (`bones@l_femur`) start with.
+    fn name(self) -> &'static str {
+        match self {
+            Group::Bones => "bones",
+            Group::Muscles => "muscles",
+            Group::Tissue => "tissue",
+        }
+    }
+}
+
+/// `carried` with every ancestor of a carried segment of `model` marked too.
+fn with_ancestors(model: &Canonical, carried: &[bool]) -> Vec<bool> {
+    let mut needed = carried.to_vec();
+    for (i, &c) in carried.iter().enumerate() {
+        let mut at = if c { model.segments[i].parent } else { None };
+        while let Some(p) = at {
+            if needed[p] {
+                break;
+            }
+            needed[p] = true;
+            at = model.segments[p].parent;
+        }
+    }
+    needed
+}
+
 /// [`write_with`] carrying only `layers` besides the skin: a lighter file for a viewer
 /// that should show the horse alone. [`read`] refuses such a file.
 pub fn write_layers(
@@ -1065,7 +1101,6 @@ pub fn write_layers(
         let mut n = node(format!("segment:{}", s.name));
         let (_, r, t) = s.parent_from_segment.to_scale_rotation_translation();
         trs(&mut n, t, r, None);
-        n.mesh = bone_mesh_of[i];
         nodes.push(n);
         if let Some(p) = s.parent {
             children[p].push(first_segment_node + i as u32);
@@ -1075,6 +1110,8 @@ pub fn write_layers(
     let base_extra = first_segment_node + model.segments.len() as u32;
     // Nodes whose mesh changes shape over the clip (one morph target per frame).
     let mut shaped = Vec::new();
+    // Component nodes and the segment whose copy in their layer's group carries them.
+    let mut hung: Vec<(Group, usize, u32)> = Vec::new();
     let tissue_meshes = match clip {
         Some(c) if unit.is_some() && !c.tissues.is_empty() => {
             model.soft_tissue_meshes_at(&rest_world)
@@ -1113,7 +1150,7 @@ pub fn write_layers(
                 n.mesh = unit;
             }
         }
-        children[t.segment].push(at);
+        hung.push((Group::Tissue, t.segment, at));
         extra_nodes.push(n);
     }
     // Each muscle rides the node of one of its attachments' segments (its mesh in that
@@ -1155,10 +1192,71 @@ pub fn write_layers(
         if moves {
             shaped.push(at);
         }
-        if let Some(c) = children.get_mut(carrier) {
-            c.push(at);
-        }
+        hung.push((Group::Muscles, carrier, at));
         extra_nodes.push(n);
+    }
+    // Each layer of components under a node of its own, on copies of the segments that
+    // carry it (and of their ancestors), animated as the segments are: a viewer shows or
+    // hides a layer by one node, and the segments themselves stay the skin's joints.
+    let mut copies: Vec<(usize, u32)> = Vec::new();
+    let mut groups: Vec<u32> = Vec::new();
+    for layer in [Group::Bones, Group::Muscles, Group::Tissue] {
+        let mut carried = vec![false; model.segments.len()];
+        for (l, seg, _) in &hung {
+            if *l == layer
+                && let Some(c) = carried.get_mut(*seg)
+            {
+                *c = true;
+            }
+        }
+        if layer == Group::Bones {
+            for (c, m) in carried.iter_mut().zip(&bone_mesh_of) {
+                *c = m.is_some();
+            }
+        }
+        let needed = with_ancestors(model, &carried);
+        if !needed.contains(&true) {
+            continue;
+        }
+        let mut copy_of: Vec<Option<u32>> = vec![None; model.segments.len()];
+        let mut kids: Vec<Vec<u32>> = vec![Vec::new(); model.segments.len()];
+        let mut tops = Vec::new();
+        let first = base_extra + extra_nodes.len() as u32;
+        let order: Vec<usize> = (0..model.segments.len()).filter(|&i| needed[i]).collect();
+        for (k, &i) in order.iter().enumerate() {
+            copy_of[i] = Some(first + k as u32);
+        }
+        for &i in &order {
+            let s = &model.segments[i];
+            let at = copy_of[i].unwrap_or(0);
+            match s.parent.and_then(|p| copy_of[p].map(|c| (p, c))) {
+                Some((p, _)) => kids[p].push(at),
+                None => tops.push(at),
+            }
+            copies.push((i, at));
+        }
+        for (l, seg, at) in &hung {
+            if *l == layer {
+                kids[*seg].push(*at);
+            }
+        }
+        for &i in &order {
+            let s = &model.segments[i];
+            let mut n = node(format!("{}@{}", layer.name(), s.name));
+            let (_, r, t) = s.parent_from_segment.to_scale_rotation_translation();
+            trs(&mut n, t, r, None);
+            if layer == Group::Bones {
+                n.mesh = bone_mesh_of[i];
+            }
+            if !kids[i].is_empty() {
+                n.children = Some(kids[i].iter().map(|c| json::Index::new(*c)).collect());
+            }
+            extra_nodes.push(n);
+        }
+        let mut group = node(layer.name().into());
+        group.children = Some(tops.into_iter().map(json::Index::new).collect());
+        groups.push(base_extra + extra_nodes.len() as u32);
+        extra_nodes.push(group);
     }
     let mut marker_nodes = Vec::new();
     for m in model.markers.iter().filter(|_| layers.markers) {
@@ -1200,6 +1298,7 @@ pub fn write_layers(
         top_children.extend(skin_idx);
     }
     top_children.extend(roots);
+    top_children.extend(groups);
     top_children.extend(markers_idx);
     top.children = Some(top_children.into_iter().map(json::Index::new).collect());
     w.root.nodes.push(top);
@@ -1247,6 +1346,7 @@ pub fn write_layers(
         let nodes = AnimatedNodes {
             top: 0,
             first_segment: first_segment_node,
+            copies,
             skin: skin_idx,
             shaped,
             markers: marker_node_ids,
@@ -1411,6 +1511,8 @@ fn check_clip(model: &Canonical, clip: &Clip) -> Result<(), GlbError> {
 struct AnimatedNodes {
     top: u32,
     first_segment: u32,
+    /// Copies of segments in the layers' groups: (segment, node), animated alike.
+    copies: Vec<(usize, u32)>,
     skin: Option<u32>,
     /// Muscles and tissue whose meshes have a target per frame.
     shaped: Vec<u32>,
@@ -1437,10 +1539,17 @@ fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), Glb
     );
     let mut samplers = Vec::new();
     let mut channels = Vec::new();
-    let mut channel =
-        |w: &mut Writer, node: u32, path: Property, values: Vec<f32>, type_: Type, count: usize| {
-            let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
-            let output = w.accessor_in(&bytes, count, ComponentType::F32, type_, None, None);
+    // One output accessor per property animated; each node it drives gets a sampler on
+    // it (a channel per sampler keeps every reader happy).
+    let mut channel_to = |w: &mut Writer,
+                          targets: &[u32],
+                          path: Property,
+                          values: Vec<f32>,
+                          type_: Type,
+                          count: usize| {
+        let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
+        let output = w.accessor_in(&bytes, count, ComponentType::F32, type_, None, None);
+        for &node in targets {
             samplers.push(Sampler {
                 input,
                 interpolation: Checked::Valid(Interpolation::Linear),
@@ -1459,11 +1568,12 @@ fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), Glb
                 extensions: None,
                 extras: Default::default(),
             });
-        };
+        }
+    };
     let flat3 = |v: &mut dyn Iterator<Item = DVec3>| -> Vec<f32> { v.flat_map(v32).collect() };
-    channel(
+    channel_to(
         w,
-        nodes.top,
+        &[nodes.top],
         Property::Translation,
         flat3(&mut clip.travel.iter().copied()),
         Type::Vec3,
@@ -1489,9 +1599,16 @@ fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), Glb
             t.extend(v32(p));
             r.extend([q.x as f32, q.y as f32, q.z as f32, q.w as f32]);
         }
-        let node = nodes.first_segment + i as u32;
-        channel(w, node, Property::Translation, t, Type::Vec3, keys);
-        channel(w, node, Property::Rotation, r, Type::Vec4, keys);
+        let mut targets = vec![nodes.first_segment + i as u32];
+        targets.extend(
+            nodes
+                .copies
+                .iter()
+                .filter(|(s, _)| *s == i)
+                .map(|(_, n)| *n),
+        );
+        channel_to(w, &targets, Property::Translation, t, Type::Vec3, keys);
+        channel_to(w, &targets, Property::Rotation, r, Type::Vec4, keys);
     }
     for (m, &node) in nodes.markers.iter().enumerate() {
         let mut v = Vec::with_capacity(keys * 3);
@@ -1501,7 +1618,7 @@ fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), Glb
             };
             v.extend(v32(*p));
         }
-        channel(w, node, Property::Translation, v, Type::Vec3, keys);
+        channel_to(w, &[node], Property::Translation, v, Type::Vec3, keys);
     }
     let one_hot = |n: usize| -> Vec<f32> {
         let mut v = vec![0.0f32; keys * n];
@@ -1521,9 +1638,9 @@ fn animate(w: &mut Writer, clip: &Clip, nodes: &AnimatedNodes) -> Result<(), Glb
     }
     for (node, n) in morphing {
         if n > 0 {
-            channel(
+            channel_to(
                 w,
-                node,
+                &[node],
                 Property::MorphTargetWeights,
                 one_hot(n),
                 Type::Scalar,
@@ -1906,6 +2023,101 @@ mod tests {
         // Read back, the model keeps its ellipsoids.
         let back = read(&bytes).expect("read back");
         assert_eq!(back.tissues[belly].radii, model.tissues[belly].radii);
+    }
+
+    #[test]
+    fn each_layer_hangs_under_a_node_of_its_own_on_copies_keyed_as_the_segments() {
+        let model = test_canonical();
+        let rest = still(model);
+        let mut bent = rest.clone();
+        let knee = model.segment("l_fore_cannon").expect("a fore cannon");
+        bent[knee] *= glam::DAffine3::from_rotation_x(0.4);
+        let clip = Clip {
+            name: "bend".into(),
+            times: vec![0.0, 0.5],
+            travel: vec![DVec3::ZERO; 2],
+            segments: vec![rest, bent],
+            target_of_key: vec![0, 0],
+            skin: vec![model.skin.mesh.positions.clone()],
+            markers: vec![model.markers.iter().map(|m| m.position).collect(); 2],
+            ..Clip::default()
+        };
+        let bytes = write_with(model, Some(&clip)).expect("written");
+        let doc = gltf::Gltf::from_slice_without_validation(&bytes).expect("a glTF");
+        let nodes: Vec<gltf::Node> = doc.nodes().collect();
+        let name = |i: usize| nodes[i].name().unwrap_or("").to_string();
+        let mut parent = vec![None; nodes.len()];
+        for n in &nodes {
+            for c in n.children() {
+                parent[c.index()] = Some(n.index());
+            }
+        }
+        let group_of = |mut i: usize| {
+            while let Some(p) = parent[i] {
+                if ["bones", "muscles", "tissue", "markers"].contains(&name(p).as_str()) {
+                    return name(p);
+                }
+                i = p;
+            }
+            String::new()
+        };
+        // The layers' nodes are the top node's children, beside the segments' root.
+        let top: Vec<String> = nodes[0].children().map(|c| name(c.index())).collect();
+        for g in ["bones", "muscles", "tissue", "markers"] {
+            assert!(top.contains(&g.to_string()), "{top:?}");
+        }
+        // Every component in its layer's group; no segment carries a mesh.
+        let mut seen = [0usize; 3];
+        for n in &nodes {
+            let Some(mesh) = n.mesh() else { continue };
+            let mesh = mesh.name().unwrap_or("");
+            let want = match mesh.split(':').next() {
+                Some("bone") => 0,
+                Some("muscle") => 1,
+                Some("tissue") => 2,
+                _ => continue,
+            };
+            seen[want] += 1;
+            let group = ["bones", "muscles", "tissue"][want];
+            assert_eq!(group_of(n.index()), group, "{mesh} on {}", name(n.index()));
+            assert!(!name(n.index()).starts_with("segment:"), "{mesh}");
+        }
+        assert_eq!(
+            seen,
+            [model.bones.len(), model.muscles.len(), model.tissues.len()]
+        );
+        // A segment's copies stand where it stands and take its keys, from its accessors.
+        let keys = |node: usize| {
+            let mut k: Vec<(String, usize)> = doc
+                .animations()
+                .flat_map(|a| a.channels().collect::<Vec<_>>())
+                .filter(|c| c.target().node().index() == node)
+                .map(|c| {
+                    let path = format!("{:?}", c.target().property());
+                    (path, c.sampler().output().index())
+                })
+                .collect();
+            k.sort();
+            k
+        };
+        let segment = |s: &str| nodes.iter().position(|n| n.name() == Some(s)).expect(s);
+        let mut copies = 0;
+        for n in &nodes {
+            let Some((_, seg)) = n.name().and_then(|x| x.split_once('@')) else {
+                continue;
+            };
+            let of = segment(&format!("segment:{seg}"));
+            assert_eq!(
+                n.transform().decomposed(),
+                nodes[of].transform().decomposed()
+            );
+            assert_eq!(keys(n.index()), keys(of), "{}", name(n.index()));
+            assert_eq!(keys(of).len(), 2, "{seg}");
+            copies += 1;
+        }
+        let cannon = format!("bones@{}", model.segments[knee].name);
+        assert!(nodes.iter().any(|n| n.name() == Some(cannon.as_str())));
+        assert!(copies > model.bones.len(), "{copies}");
     }
 
     #[test]

@@ -197,6 +197,20 @@ fn blender_imports_an_animated_walk_with_its_skin_markers_and_action_length() {
     );
     let markers = report["markers"]["count"].as_u64().expect("markers");
     assert!(markers >= 89, "{markers} markers: {}", brief(&report));
+    // Each layer is one object to hide, holding that layer's meshes.
+    for (group, n) in [
+        ("bones", model.bones.len()),
+        ("muscles", model.muscles.len()),
+        ("tissue", model.tissues.len()),
+    ] {
+        let g = &report["groups"][group];
+        assert_eq!(
+            g["meshes"].as_u64(),
+            Some(n as u64),
+            "{group}: {}",
+            report["groups"]
+        );
+    }
     let actions = report["actions"].as_array().expect("actions");
     assert!(!actions.is_empty(), "no action: {}", brief(&report));
     assert_eq!(report["fps"].as_f64(), Some(fps));

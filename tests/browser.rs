@@ -5,7 +5,8 @@
 //! page error, and renders each file at four times of its clip from both sides: once with the
 //! file's materials (screenshots, written to target/browser/) and once with every layer in a
 //! flat colour of its own, whose pixels tell how much of the bones, muscles and tissue a
-//! viewer sees through the skin.
+//! viewer sees through the skin, and once more with the `bones`, `muscles` and `tissue`
+//! nodes hidden, as a user hides a layer.
 
 use crate::util::*;
 use base64::Engine;
@@ -218,6 +219,30 @@ fn check_file(report: &Value, model: &canter::model::Canonical, name: &str, limi
         ("tissue", model.tissues.len()),
     ] {
         assert_eq!(layers[layer].as_u64(), Some(n as u64), "{name}: {layers}");
+    }
+    // Each layer is one node, holding that layer's meshes and no other's.
+    let groups = &report["groups"];
+    for (group, layer, n) in [
+        ("bones", "bone", model.bones.len()),
+        ("muscles", "muscle", model.muscles.len()),
+        ("tissue", "tissue", model.tissues.len()),
+    ] {
+        let mut want = serde_json::Map::new();
+        want.insert(layer.into(), n.into());
+        assert_eq!(groups[group], Value::Object(want), "{name}: {groups}");
+    }
+    assert_eq!(groups["markers"], serde_json::json!({}), "{name}: {groups}");
+    // Hidden by those nodes, the components leave the horse's whole outline to the skin.
+    for frame in report["frames"].as_array().expect("frames") {
+        for side in ["left", "right"] {
+            let hidden = &frame["views"][side]["hidden"];
+            assert_eq!(components(hidden), 0, "{name} {side}: {hidden}");
+            let shown = &frame["views"][side]["counts"];
+            assert!(
+                hidden["skin"].as_u64() >= shown["skin"].as_u64(),
+                "{name} {side}: {hidden} against {shown}"
+            );
+        }
     }
     for (view, counts) in shots_and_counts(report, name) {
         let seen = components(&counts);

@@ -16,6 +16,8 @@ messages go to stdout and stderr too, so the prefix is how a caller finds the li
   `objects` and `bones` (each count), and the sorted `names`.
 - `hierarchy`: `armatures` (objects), `bones` (in all armatures), `empties`, and `size`
   (armatures + bones + empties: the nodes that are not meshes).
+- `groups`: for each of the layer nodes `bones`, `muscles`, `tissue` and `markers` that
+  Blender made an object of: its `type` and the count of `meshes` among its descendants.
 - `actions`: one entry per action: `name`, `start`, `end` (its frame_range), `users`;
   `longest_action_frames`: the largest `end - start`.
 - `fps`: the scene's frames per second (fps / fps_base), which the importer uses to turn
@@ -103,6 +105,15 @@ def summary(bpy, seconds):
     bones = sum(len(a.data.bones) for a in armatures)
     empties = types.get("EMPTY", 0)
 
+    groups = {}
+    for name in ("bones", "muscles", "tissue", "markers"):
+        o = bpy.data.objects.get(name)
+        if o is not None:
+            groups[name] = {
+                "type": o.type,
+                "meshes": sum(1 for c in o.children_recursive if c.type == "MESH"),
+            }
+
     actions = []
     for a in bpy.data.actions:
         start, end = a.frame_range
@@ -145,6 +156,7 @@ def summary(bpy, seconds):
             "empties": empties,
             "size": len(armatures) + bones + empties,
         },
+        "groups": groups,
         "actions": actions,
         "longest_action_frames": max((a["end"] - a["start"] for a in actions), default=0.0),
         "fps": scene.render.fps / scene.render.fps_base,

@@ -54,6 +54,22 @@ async function main() {
     out.layers[l] = (out.layers[l] || 0) + 1;
   }
   out.animations = gltf.animations.map((a) => ({ name: a.name, duration: a.duration }));
+  // Each layer of components hangs under a node of its own, which a viewer hides.
+  out.groups = {};
+  const groups = [];
+  for (const g of ['bones', 'muscles', 'tissue', 'markers']) {
+    const node = gltf.scene.getObjectByName(g);
+    if (!node) continue;
+    if (g !== 'markers') groups.push(node);
+    const inside = {};
+    node.traverse((o) => {
+      if (o.isMesh) {
+        const l = layerOf(o.material.name) || 'other';
+        inside[l] = (inside[l] || 0) + 1;
+      }
+    });
+    out.groups[g] = inside;
+  }
 
   const own = new Map(meshes.map((m) => [m, m.material]));
   const flat = new Map(
@@ -80,6 +96,22 @@ async function main() {
   out.frames = [];
   const gl = renderer.getContext();
   const pixels = new Uint8Array(W * H * 4);
+  // Renders the scene as it stands and counts each flat colour's pixels.
+  const count = () => {
+    renderer.render(scene, camera);
+    gl.readPixels(0, 0, W, H, gl.RGBA, gl.UNSIGNED_BYTE, pixels);
+    const counts = { skin: 0, bone: 0, muscle: 0, tissue: 0, other: 0 };
+    for (let i = 0; i < pixels.length; i += 4) {
+      const [r, g, b] = [pixels[i] > 127, pixels[i + 1] > 127, pixels[i + 2] > 127];
+      if (!r && !g && !b) continue;
+      if (!r && g && !b) counts.skin++;
+      else if (!r && !g && b) counts.bone++;
+      else if (r && !g && !b) counts.muscle++;
+      else if (r && g && !b) counts.tissue++;
+      else counts.other++;
+    }
+    return counts;
+  };
   for (const f of fractions.length ? fractions : [0]) {
     const t = clip ? f * clip.duration : 0;
     mixer.setTime(t);
@@ -93,19 +125,12 @@ async function main() {
       camera.updateMatrixWorld(true);
       scene.background = new THREE.Color(0x000000);
       for (const m of meshes) m.material = flat.get(m);
-      renderer.render(scene, camera);
-      gl.readPixels(0, 0, W, H, gl.RGBA, gl.UNSIGNED_BYTE, pixels);
-      const counts = { skin: 0, bone: 0, muscle: 0, tissue: 0, other: 0 };
-      for (let i = 0; i < pixels.length; i += 4) {
-        const [r, g, b] = [pixels[i] > 127, pixels[i + 1] > 127, pixels[i + 2] > 127];
-        if (!r && !g && !b) continue;
-        if (!r && g && !b) counts.skin++;
-        else if (!r && !g && b) counts.bone++;
-        else if (r && !g && !b) counts.muscle++;
-        else if (r && g && !b) counts.tissue++;
-        else counts.other++;
-      }
+      const counts = count();
       frame.views[side] = { counts, flat: renderer.domElement.toDataURL('image/png') };
+      // The same with the layers' nodes hidden, as a user hides them.
+      for (const g of groups) g.visible = false;
+      frame.views[side].hidden = count();
+      for (const g of groups) g.visible = true;
       scene.background = new THREE.Color(0xdfe6ee);
       for (const m of meshes) m.material = own.get(m);
       renderer.render(scene, camera);
