@@ -278,67 +278,81 @@ pub fn fit_tissues(model: &mut Canonical, margin: f64) -> (f64, Vec<String>) {
 
 /// [`fit_tissues`] under the skin `side` is built on (`model`'s, as it stands).
 fn fit_tissues_under(side: &SurfaceSide, model: &mut Canonical, margin: f64) -> (f64, Vec<String>) {
-    // Whether each skin vertex is on the outer envelope, found when first asked.
-    let mut exposed: Vec<Option<bool>> = vec![None; side.positions().len()];
+    use rayon::prelude::*;
     let world = model.rest_transforms();
-    let mut most = 0.0f64;
-    let mut names = Vec::new();
-    for tissue in &mut model.tissues {
-        let Some(w) = world.get(tissue.segment) else {
-            continue;
-        };
-        let axes = w.matrix3 * glam::DMat3::from_quat(tissue.rotation);
-        if axes.determinant().abs() < 1e-12 {
-            continue;
-        }
-        let from_world = axes.inverse();
-        let centre = w.transform_point3(tissue.center);
-        let start = tissue.radii;
-        for _ in 0..TISSUE_ROUNDS {
-            let radii = tissue.radii;
-            // Per axis, the least log factor any point asks for.
-            let mut shrink = DVec3::ZERO;
-            let mut ask = |q: DVec3, factor: f64| {
-                let r2 = q.length_squared();
-                if r2 < 1e-18 || factor >= 1.0 {
-                    return;
-                }
-                let f = factor.max(0.5).ln();
-                shrink = shrink.min(q * q / r2 * f);
-            };
-            for p in tissue.mesh(w, 24, 12).positions {
-                let Some(s) = side.signed(p, SEARCH_M) else {
-                    continue;
-                };
-                let r = (p - centre).length();
-                if s > -0.5 * margin && r > 1e-9 {
-                    ask(from_world * (p - centre), (r - s - margin) / r);
-                }
-            }
-            let (lo, hi) = (centre - axes.abs() * radii, centre + axes.abs() * radii);
-            for (v, p) in side.positions().iter().enumerate() {
-                if p.cmplt(lo).any() || p.cmpgt(hi).any() {
-                    continue;
-                }
-                let q = from_world * (*p - centre);
-                let e = (q / radii).length();
-                let r = (*p - centre).length();
-                if e < 1.0 && r > 1e-9 && *exposed[v].get_or_insert_with(|| side.exposed(v)) {
-                    ask(q, e * (1.0 - margin / r));
-                }
-            }
-            if shrink == DVec3::ZERO {
-                break;
-            }
-            tissue.radii = radii * DVec3::new(shrink.x.exp(), shrink.y.exp(), shrink.z.exp());
-        }
-        let drawn = (start - tissue.radii).max_element() * 1e3;
-        if drawn > 0.0 {
-            most = most.max(drawn);
-            names.push(tissue.name.clone());
-        }
+    let drawn: Vec<Option<(f64, String)>> = model
+        .tissues
+        .par_iter_mut()
+        .map(|tissue| {
+            let w = world.get(tissue.segment)?;
+            let start = tissue.radii;
+            fit_tissue(side, tissue, w, margin);
+            let drawn = (start - tissue.radii).max_element() * 1e3;
+            (drawn > 0.0).then(|| (drawn, tissue.name.clone()))
+        })
+        .collect();
+    let drawn: Vec<(f64, String)> = drawn.into_iter().flatten().collect();
+    let most = drawn.iter().map(|d| d.0).fold(0.0, f64::max);
+    (most, drawn.into_iter().map(|d| d.1).collect())
+}
+
+/// Draws one `tissue`, its segment at `w`, in under the skin `side` ([`fit_tissues`]).
+fn fit_tissue(side: &SurfaceSide, tissue: &mut super::Tissue, w: &glam::DAffine3, margin: f64) {
+    let axes = w.matrix3 * glam::DMat3::from_quat(tissue.rotation);
+    if axes.determinant().abs() < 1e-12 {
+        return;
     }
-    (most, names)
+    let from_world = axes.inverse();
+    let centre = w.transform_point3(tissue.center);
+    // The skin vertices on the outer envelope inside the ellipsoid as it starts: it only
+    // shrinks, so no other comes inside.
+    let inside = |p: &DVec3, radii: DVec3| (from_world * (*p - centre) / radii).length() < 1.0;
+    let (lo, hi) = (
+        centre - axes.abs() * tissue.radii,
+        centre + axes.abs() * tissue.radii,
+    );
+    let skin: Vec<DVec3> = side
+        .positions()
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.cmpge(lo).all() && p.cmple(hi).all() && inside(p, tissue.radii))
+        .filter(|(v, _)| side.exposed(*v))
+        .map(|(_, p)| *p)
+        .collect();
+    for _ in 0..TISSUE_ROUNDS {
+        let radii = tissue.radii;
+        // Per axis, the least log factor any point asks for.
+        let mut shrink = DVec3::ZERO;
+        let mut ask = |q: DVec3, factor: f64| {
+            let r2 = q.length_squared();
+            if r2 < 1e-18 || factor >= 1.0 {
+                return;
+            }
+            let f = factor.max(0.5).ln();
+            shrink = shrink.min(q * q / r2 * f);
+        };
+        for p in tissue.mesh(w, 24, 12).positions {
+            let Some(s) = side.signed(p, SEARCH_M) else {
+                continue;
+            };
+            let r = (p - centre).length();
+            if s > -0.5 * margin && r > 1e-9 {
+                ask(from_world * (p - centre), (r - s - margin) / r);
+            }
+        }
+        for p in &skin {
+            let q = from_world * (*p - centre);
+            let e = (q / radii).length();
+            let r = (*p - centre).length();
+            if e < 1.0 && r > 1e-9 {
+                ask(q, e * (1.0 - margin / r));
+            }
+        }
+        if shrink == DVec3::ZERO {
+            break;
+        }
+        tissue.radii = radii * DVec3::new(shrink.x.exp(), shrink.y.exp(), shrink.z.exp());
+    }
 }
 
 /// [`cover`] of `model`'s skin over `points`, the markers moved with their vertices.
