@@ -297,7 +297,9 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
 
     let model = canter::glb::read(&std::fs::read(&morphed).expect("morphed")).expect("model");
     let morph_report = view(&browser, port, &profile, "morphed.glb");
-    check_file(&morph_report, &model, "morphed.glb", 8);
+    // The morph's components settle inside its skin, bones' faces included: nothing shows
+    // (its ribs did, up to 17 pixels, where their flat faces spanned the skin's groove).
+    check_file(&morph_report, &model, "morphed.glb", 0);
 
     let walk = view(&browser, port, &profile, "walk.glb");
     check_file(&walk, &model, "walk.glb", 8);

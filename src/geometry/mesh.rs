@@ -33,6 +33,9 @@ pub struct MeshTopology {
     pub euler: i64,
 }
 
+/// At most this many steps across a triangle in [`TriMesh::face_points`].
+const MAX_FACE_STEPS: usize = 64;
+
 impl TriMesh {
     /// A mesh from positions and triangles.
     pub fn new(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Self {
@@ -177,6 +180,29 @@ impl TriMesh {
                 let (p, q) = (self.positions[a as usize], self.positions[b as usize]);
                 let n = (p.distance(q) / spacing).ceil() as usize;
                 points.extend((1..n).map(|i| p.lerp(q, i as f64 / n as f64)));
+            }
+        }
+        points
+    }
+
+    /// Points inside every triangle with an edge longer than `spacing`, on a barycentric
+    /// grid at most `spacing` apart (edges and corners left out: [`TriMesh::edge_points`]
+    /// and the vertices). A flat triangle spanning a concave surface (a rib's outer face
+    /// across the groove behind the elbow) comes out of it between its edges.
+    pub fn face_points(&self, spacing: f64) -> Vec<DVec3> {
+        let mut points = Vec::new();
+        if !(spacing.is_finite() && spacing > 0.0) {
+            return points;
+        }
+        for t in 0..self.triangles.len() {
+            let [a, b, c] = self.corners(t);
+            let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
+            let n = ((longest / spacing).ceil() as usize).min(MAX_FACE_STEPS);
+            for i in 1..n {
+                for j in 1..n - i {
+                    let k = n - i - j;
+                    points.push((a * i as f64 + b * j as f64 + c * k as f64) / n as f64);
+                }
             }
         }
         points
@@ -361,6 +387,23 @@ impl TriMesh {
 mod tests {
     use super::*;
     use crate::geometry::shapes;
+
+    #[test]
+    fn a_large_triangle_gets_points_inside_it_and_a_small_one_none() {
+        let m = TriMesh::new(
+            vec![
+                DVec3::ZERO,
+                DVec3::new(0.1, 0.0, 0.0),
+                DVec3::new(0.0, 0.1, 0.0),
+            ],
+            vec![[0, 1, 2]],
+        );
+        let p = m.face_points(0.025);
+        // The hypotenuse's 0.141 m in 6 steps: the grid's (6-1)(6-2)/2 = 10 inner points.
+        assert_eq!(p.len(), 10, "{p:?}");
+        assert!(p.iter().all(|q| q.x > 0.0 && q.y > 0.0 && q.x + q.y < 0.1));
+        assert!(m.face_points(1.0).is_empty() && m.face_points(f64::NAN).is_empty());
+    }
 
     #[test]
     fn long_edges_get_points_at_most_a_spacing_apart_and_short_ones_none() {

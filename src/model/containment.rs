@@ -49,6 +49,20 @@ impl ComponentsOutside {
     }
 }
 
+/// Points of a bone's surface between its vertices are looked at this far apart, metres.
+pub const BONE_POINT_SPACING_M: f64 = 0.01;
+
+/// Points along `bone`'s long edges and inside its large triangles, at most
+/// [`BONE_POINT_SPACING_M`] apart: a rib's long thin triangles cross the skin with every
+/// vertex under it, and its flat outer faces span the skin's groove behind the elbow
+/// (three.js showed the demo pony's 6th to 9th ribs 2-6 mm through its rest skin with
+/// every rib vertex and edge 1 mm under it).
+pub fn bone_points(bone: &crate::geometry::TriMesh) -> Vec<DVec3> {
+    let mut p = bone.edge_points(BONE_POINT_SPACING_M);
+    p.extend(bone.face_points(BONE_POINT_SPACING_M));
+    p
+}
+
 /// A component vertex this far outside the skin shows through it, millimetres.
 pub const LIMIT_MM: f64 = 5.0;
 
@@ -59,7 +73,10 @@ const SEARCH_M: f64 = 0.3;
 pub fn components_outside(model: &Canonical) -> ComponentsOutside {
     let mut parts: Vec<(String, crate::geometry::TriMesh)> = Vec::new();
     for (b, m) in model.bones.iter().zip(model.bone_meshes_world()) {
+        // Its surface between the vertices too, under the bone's name ([`bone_points`]).
+        let between = crate::geometry::TriMesh::new(bone_points(&m), Vec::new());
         parts.push((format!("bone {}", b.name), m));
+        parts.push((format!("bone {}", b.name), between));
     }
     for (k, m) in model.muscles.iter().zip(model.muscle_meshes_world()) {
         parts.push((format!("muscle {}", k.name), m));
@@ -81,12 +98,28 @@ pub fn outside_of(
     side: &SurfaceSide,
     parts: &[(&str, &crate::geometry::TriMesh)],
 ) -> ComponentsOutside {
+    use rayon::prelude::*;
     let mut out = Reaches::new(parts);
-    for (c, (_, mesh)) in parts.iter().enumerate() {
-        for p in &mesh.positions {
-            if let Some(s) = side.signed(*p, SEARCH_M) {
-                out.note(c, s.max(0.0) * 1e3);
-            }
+    // A part of points alone (a bone's surface between its vertices, [`bone_points`]) is
+    // looked at near the skin only: its vertices tell where it reaches farther out.
+    let found: Vec<Vec<f64>> = parts
+        .par_iter()
+        .map(|(_, mesh)| {
+            let reach = if mesh.triangles.is_empty() {
+                DIP_REACH_M
+            } else {
+                SEARCH_M
+            };
+            mesh.positions
+                .iter()
+                .filter_map(|p| side.signed(*p, reach))
+                .map(|s| s.max(0.0) * 1e3)
+                .collect()
+        })
+        .collect();
+    for (c, mm) in found.iter().enumerate() {
+        for m in mm {
+            out.note(c, *m);
         }
     }
     out.done()
@@ -138,11 +171,22 @@ impl<'a> Reaches<'a> {
 
     fn done(mut self) -> ComponentsOutside {
         for (c, r) in self.reach.iter().enumerate() {
-            if *r > LIMIT_MM {
-                self.out.beyond_limit.push(ComponentReach {
-                    component: self.names[c].to_string(),
+            if *r <= LIMIT_MM {
+                continue;
+            }
+            // A component given as several parts (a bone and its faces) is listed once.
+            let name = self.names[c];
+            match self
+                .out
+                .beyond_limit
+                .iter_mut()
+                .find(|b| b.component == name)
+            {
+                Some(b) => b.max_mm = b.max_mm.max(*r),
+                None => self.out.beyond_limit.push(ComponentReach {
+                    component: name.to_string(),
                     max_mm: *r,
-                });
+                }),
             }
         }
         self.out
@@ -250,8 +294,13 @@ pub fn settle(model: &mut Canonical) -> Settled {
     let (tissue_drawn_in_mm, tissues) = fit_tissues_under(&side, model, options.margin);
     let firm = firm_meshes(model);
     let dips = exposed_dips(&side, &firm, options.margin);
+    let between: Vec<DVec3> = firm[..model.bones.len().min(firm.len())]
+        .iter()
+        .flat_map(bone_points)
+        .collect();
     let mut views: Vec<&[DVec3]> = firm.iter().map(|m| &m.positions[..]).collect();
     views.push(&dips);
+    views.push(&between);
     let pushed = push_over(model, &views, options).max_push_mm;
     Settled {
         tissue_drawn_in_mm,
