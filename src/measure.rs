@@ -59,7 +59,16 @@ pub fn girth(model: &Canonical, id: &str) -> Option<f64> {
 
 /// Girth `id` on `skin`, at the landmarks at `position`.
 pub fn girth_at(position: &dyn Fn(&str) -> Option<DVec3>, skin: &TriMesh, id: &str) -> Option<f64> {
-    girth_over(position, skin, &[], id)
+    girth_over(position, skin, None, id)
+}
+
+/// The bones and muscles a tape passes over where they reach through the skin, with the
+/// skin's side queries built once for every girth taken on it.
+pub struct Under<'a> {
+    /// The side queries of the skin the girths are taken on (a band of it will do).
+    pub side: &'a crate::geometry::side::SurfaceSide,
+    /// The parts, world frame.
+    pub parts: &'a [TriMesh],
 }
 
 /// [`girth_at`] with the tape over the sections of `under` too
@@ -67,15 +76,14 @@ pub fn girth_at(position: &dyn Fn(&str) -> Option<DVec3>, skin: &TriMesh, id: &s
 pub fn girth_over(
     position: &dyn Fn(&str) -> Option<DVec3>,
     skin: &TriMesh,
-    under: &[TriMesh],
+    under: Option<&Under>,
     id: &str,
 ) -> Option<f64> {
     if skin.triangles.is_empty() {
         return None;
     }
     let (point, normal, radius) = girth_station_at(position, id)?;
-    let push = crate::geometry::cover::CoverOptions::default();
-    section_perimeter_over(skin, under, push, point, normal, radius)
+    section_perimeter_over(skin, under, point, normal, radius)
 }
 
 /// Where girth `id` is taken on `model`: a point of the section's plane, its normal, and
@@ -118,20 +126,18 @@ fn girth_station_at(
 /// Perimeter of the convex hull of the skin's section by the plane through `point` with
 /// `normal`, keeping section points within `radius` of `point`.
 pub fn section_perimeter(mesh: &TriMesh, point: DVec3, normal: DVec3, radius: f64) -> Option<f64> {
-    let push = crate::geometry::cover::CoverOptions::default();
-    section_perimeter_over(mesh, &[], push, point, normal, radius)
+    section_perimeter_over(mesh, None, point, normal, radius)
 }
 
 /// [`section_perimeter`] of `mesh` with a tape that also passes over the bones and
 /// muscles `under` where they reach through it, as it passes over the skin pushed over
-/// them ([`crate::geometry::cover`] with `push`): a part's vertex `h` outside the skin
-/// (by the skin's normal at its closest point, so `mesh` may be a band of the skin about
-/// the section), `d` off the plane, raises the skin in the plane by `h + push.margin -
-/// push.slope × d`.
+/// them ([`crate::geometry::cover`] with its default options): a part's vertex `h`
+/// outside the skin (by the skin's normal at its closest point, so `mesh` may be a band
+/// of the skin about the section), `d` off the plane, raises the skin in the plane by
+/// `h + margin - slope × d`.
 pub fn section_perimeter_over(
     mesh: &TriMesh,
-    under: &[TriMesh],
-    push: crate::geometry::cover::CoverOptions,
+    under: Option<&Under>,
     point: DVec3,
     normal: DVec3,
     radius: f64,
@@ -143,15 +149,14 @@ pub fn section_perimeter_over(
     if pts.len() < 3 {
         return None;
     }
-    // Farther off the plane than this a part cannot raise the skin in it.
-    let slab = push.reach / push.slope.max(1e-3);
-    let near: Vec<DVec3> = under
-        .iter()
-        .flat_map(|m| m.positions.iter().copied())
-        .filter(|p| (*p - point).dot(n).abs() < slab && p.distance(point) < radius)
-        .collect();
-    if !near.is_empty() {
-        let side = crate::geometry::side::SurfaceSide::new(mesh);
+    if let Some(Under { side, parts }) = under {
+        let push = crate::geometry::cover::CoverOptions::default();
+        // Farther off the plane than this a part cannot raise the skin in it.
+        let slab = push.reach / push.slope.max(1e-3);
+        let near = parts
+            .iter()
+            .flat_map(|m| m.positions.iter().copied())
+            .filter(|p| (*p - point).dot(n).abs() < slab && p.distance(point) < radius);
         for p in near {
             let Some(c) = side.closest_unsigned(p, push.reach) else {
                 continue;
@@ -256,14 +261,20 @@ mod tests {
         assert!((alone - PI).abs() < 0.002, "{alone}");
         // A rib 0.1 m out of the side, in the plane, lengthens the tape by its detour.
         let rib = ellipsoid(DVec3::new(0.55, 0.0, 0.0), DVec3::splat(0.05), 24, 12);
-        let push = crate::geometry::cover::CoverOptions::default();
-        let over = section_perimeter_over(&body, &[rib], push, DVec3::ZERO, DVec3::Z, 1.0)
-            .expect("section");
-        assert!(over > alone + 0.01, "{over} against {alone}");
+        let side = crate::geometry::side::SurfaceSide::new(&body);
+        let over = |part: TriMesh| {
+            let parts = [part];
+            let under = Under {
+                side: &side,
+                parts: &parts,
+            };
+            section_perimeter_over(&body, Some(&under), DVec3::ZERO, DVec3::Z, 1.0)
+                .expect("section")
+        };
+        let over_rib = over(rib);
+        assert!(over_rib > alone + 0.01, "{over_rib} against {alone}");
         // The same part 0.3 m along the body, out of the plane, is not under the tape.
         let beside = ellipsoid(DVec3::new(0.55, 0.0, 0.3), DVec3::splat(0.05), 24, 12);
-        let not = section_perimeter_over(&body, &[beside], push, DVec3::ZERO, DVec3::Z, 1.0)
-            .expect("section");
-        assert_eq!(not, alone);
+        assert_eq!(over(beside), alone);
     }
 }

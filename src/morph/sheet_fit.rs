@@ -311,18 +311,22 @@ impl Stations {
         let mut out = crate::measure::tape_at(&at, None);
         // The skin is settled over the bones and muscles that reach through it
         // (crate::model::containment::settle), so the tape passes over them.
-        let firm: Vec<crate::geometry::TriMesh> = if self.girths.contains(&true) {
-            crate::model::containment::firm_meshes(&m.model)
+        let (firm, side) = if self.girths.contains(&true) {
+            let firm = crate::model::containment::firm_meshes(&m.model);
+            (firm, Some(crate::geometry::side::SurfaceSide::new(&part)))
         } else {
-            Vec::new()
+            (Vec::new(), None)
         };
+        let under = side
+            .as_ref()
+            .map(|side| crate::measure::Under { side, parts: &firm });
         for ((o, t), g) in out
             .iter_mut()
             .zip(crate::protocol::tape())
             .zip(&self.girths)
         {
             if *g {
-                *o = crate::measure::girth_over(&at, &part, &firm, &t.id);
+                *o = crate::measure::girth_over(&at, &part, under.as_ref(), &t.id);
             }
         }
         Ok(out)
