@@ -285,11 +285,12 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     let profile = d.join("chromium-profile");
 
     // The limits on component pixels are what shows today: the canonical none (6, a fleck
-    // at the elbow, before its skin was pushed out over its components); this morph 6 (17
-    // before); its walk up to 5 (30 before the tissue gave way to the skin where the
-    // stifle swings into the belly; 64 before the skin was pushed out over the points of
-    // the components that it dips into and the file kept the skin's exact place near them;
-    // 276 before the walk's skin was pushed out over the components' vertices).
+    // at the elbow, before its skin was pushed out over its components); this morph none
+    // (17 before); its walk at most a fleck (up to 5 before the muscles gave way where the
+    // skin is concave over their faces; 30 before the tissue gave way to the skin where
+    // the stifle swings into the belly; 64 before the skin was pushed out over the points
+    // of the components that it dips into and the file kept the skin's exact place near
+    // them; 276 before the walk's skin was pushed out over the components' vertices).
     // docs/animation.md says what is left.
     let canonical_report = view(&browser, port, &profile, "horse.glb");
     check_file(&canonical_report, canonical(), "horse.glb", 0);
@@ -302,7 +303,7 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     check_file(&morph_report, &model, "morphed.glb", 0);
 
     let walk = view(&browser, port, &profile, "walk.glb");
-    check_file(&walk, &model, "walk.glb", 8);
+    check_file(&walk, &model, "walk.glb", 1);
     // The clip three.js plays is the walk canter wrote: its name and length, the skin
     // skinned with one morph target per frame of a stride.
     let clips = walk["animations"].as_array().expect("animations");

@@ -19,11 +19,12 @@
 use crate::anim::SkinWeights;
 use crate::anim::rest::RestChange;
 use crate::anim::walk::{FootSlip, Walk, WalkError, foot_slip};
-use crate::geometry::cover::{CoverOptions, cover};
+use crate::geometry::cover::{CoverOptions, cover_from};
 use crate::glb::Clip;
 use crate::model::Canonical;
 use crate::morph::skin::{SkinError, SkinOptions, SkinRbf};
 use glam::{DAffine3, DVec3};
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Why a model cannot be animated.
@@ -190,12 +191,6 @@ impl Animation {
 /// inner thigh sweeps through the belly tissue a push along its normal only tears it.
 const DIP_PUSH_M: f64 = 0.01;
 
-/// Points along the bones' long edges this far apart join their vertices in pushing the
-/// skin out, metres: a rib's long thin triangles cross the skin behind the elbow with
-/// every rib vertex under it (16 pixels of rib in three.js; 1.5 cm apart: 4). The
-/// muscles' edges too took the semitendinosus away but tore 9 edges of the canonical's.
-const EDGE_SPACING_M: f64 = 0.01;
-
 /// How far under the skin soft tissue is drawn where the skin comes into it, metres.
 const TUCK_M: f64 = 0.001;
 
@@ -314,15 +309,27 @@ pub fn walk(
             // only those near the skin at rest: every vertex is looked at.
             let bones = model.bone_meshes_at(&world);
             let mut tissues = model.soft_tissue_meshes_at(&world);
-            let muscles: Vec<crate::geometry::TriMesh> = shapes.iter().map(|s| s.mesh()).collect();
-            let firm: Vec<&crate::geometry::TriMesh> = bones.iter().chain(&muscles).collect();
-            // Where the skin creases into one between its vertices, the points on it
-            // nearest the skin vertices in it.
             let options = CoverOptions::default();
             let envelope = crate::geometry::side::SurfaceSide::new(&crate::geometry::TriMesh::new(
                 skin.clone(),
                 model.skin.mesh.triangles.clone(),
             ));
+            // A muscle's face that stands out where the skin is concave over it gives way
+            // to the skin (`cover::draw_in`); the bones push the skin out.
+            let mut muscles: Vec<crate::geometry::TriMesh> =
+                shapes.iter().map(|s| s.mesh()).collect();
+            muscles.par_iter_mut().for_each(|m| {
+                crate::geometry::cover::draw_in(
+                    &envelope,
+                    m,
+                    options.margin,
+                    options.reach,
+                    crate::model::containment::SURFACE_POINT_SPACING_M,
+                );
+            });
+            let firm: Vec<&crate::geometry::TriMesh> = bones.iter().chain(&muscles).collect();
+            // Where the skin creases into one between its vertices, the points on it
+            // nearest the skin vertices in it.
             let dips: Vec<DVec3> = crate::model::containment::skin_dips(
                 &skin,
                 &firm,
@@ -336,22 +343,27 @@ pub fn walk(
             // Where they reach through it (the front of a flexed fetlock, the point of
             // the elbow), the skin is pushed out over them, then mended around what was
             // pushed with the pushed vertices held.
-            let along: Vec<DVec3> = bones
-                .iter()
-                .flat_map(|m| m.edge_points(EDGE_SPACING_M))
+            // Their surfaces between their vertices too, where near enough to the skin
+            // to matter (`containment::surface_points_near`), each a part of points.
+            let between: Vec<crate::geometry::TriMesh> = firm
+                .par_iter()
+                .map(|m| {
+                    let near = crate::model::containment::surface_points_near(
+                        &envelope,
+                        m,
+                        options.margin,
+                    );
+                    crate::geometry::TriMesh::new(near, Vec::new())
+                })
                 .collect();
             let points: Vec<&[DVec3]> = firm
                 .iter()
+                .copied()
+                .chain(&between)
                 .map(|m| &m.positions[..])
-                .chain([&dips[..], &along[..]])
+                .chain([&dips[..]])
                 .collect();
-            let covered = cover(
-                &model.skin.mesh.triangles,
-                &neighbours,
-                &mut skin,
-                &points,
-                options,
-            );
+            let covered = cover_from(&envelope, &neighbours, &mut skin, &points, options);
             // Judged again only when something moved, and mended again only when the
             // push left it less whole than the mend had.
             let pushed = (covered.vertices_moved > 0).then(|| check.of(&skin));
@@ -387,10 +399,14 @@ pub fn walk(
             }
             let components: Vec<crate::geometry::TriMesh> =
                 bones.into_iter().chain(tissues).chain(muscles).collect();
+            // The bones' and muscles' surfaces between their vertices too, under their
+            // names.
+            let firm_names = rigid_names[..model.bones.len()].iter().chain(&muscle_names);
             let parts: Vec<(&str, &crate::geometry::TriMesh)> = rigid_names
                 .iter()
                 .chain(&muscle_names)
                 .zip(&components)
+                .chain(firm_names.zip(&between))
                 .map(|(n, m)| (n.as_str(), m))
                 .collect();
             // How far the components reach through the skin as it is written, both ways.

@@ -62,15 +62,39 @@ pub fn cover(
     parts: &[&[DVec3]],
     options: CoverOptions,
 ) -> Covered {
+    if triangles.is_empty() {
+        return Covered::default();
+    }
+    let side = SurfaceSide::new(&TriMesh::new(positions.to_vec(), triangles.to_vec()));
+    cover_from(&side, neighbours, positions, parts, options)
+}
+
+/// [`cover`] of the surface `side` is built on (`positions` as they stand, over its
+/// triangles): a caller that has asked it where things lie already spares a build.
+pub fn cover_from(
+    side: &SurfaceSide,
+    neighbours: &[Vec<u32>],
+    positions: &mut [DVec3],
+    parts: &[&[DVec3]],
+    options: CoverOptions,
+) -> Covered {
     let mut done = Covered::default();
     let mut moved = vec![false; positions.len()];
-    if triangles.is_empty() {
+    let triangles = side.triangles();
+    if triangles.is_empty() || side.positions().len() != positions.len() {
         return done;
     }
     // Only points that came within reach of the skin are looked at again.
     let mut near: Vec<DVec3> = parts.iter().flat_map(|p| p.iter().copied()).collect();
-    for _ in 0..options.passes {
-        let side = SurfaceSide::new(&TriMesh::new(positions.to_vec(), triangles.to_vec()));
+    let mut rebuilt = None;
+    for pass in 0..options.passes {
+        if pass > 0 {
+            rebuilt = Some(SurfaceSide::new(&TriMesh::new(
+                positions.to_vec(),
+                triangles.to_vec(),
+            )));
+        }
+        let side = rebuilt.as_ref().unwrap_or(side);
         let found: Vec<Option<(usize, f64)>> = near
             .par_iter()
             .map(|p| {
@@ -228,6 +252,114 @@ pub fn tuck(
     touched.iter().filter(|t| **t).count()
 }
 
+/// Rounds of [`draw_in`]: a corner drawn toward the axis moves the triangle's points
+/// partly along the surface's normal, so one round takes them part of the way.
+const DRAW_ROUNDS: usize = 12;
+
+/// Two opposed ways in of [`draw_in`] (unit) whose sum is shorter than this face each
+/// other across a thin gap rather than open into a fold.
+const FOLD_BISECTOR: f64 = 0.5;
+
+/// Draws a muscle (`part`, a closed mesh) in under the closed surface `side` wherever its
+/// surface comes out of it or within `margin` of it, at its corners or between them (a
+/// grid `spacing` apart over each face): the triangle's corners move in along the
+/// surface's normal at its worst point by as much as that point lacks, for a few rounds.
+/// Parts farther than `reach` inside are not looked at. Returns how many vertices moved.
+/// A muscle's octagonal faces span a slice's length, several centimetres on a long one;
+/// where the skin is concave over it (the back of the thigh over the semitendinosus as the
+/// hip flexes) a face stands out of it with every corner under it, and the muscle, not
+/// the skin, gives way: pushing the skin out over it fills the groove and tears it.
+pub fn draw_in(
+    side: &SurfaceSide,
+    part: &mut TriMesh,
+    margin: f64,
+    reach: f64,
+    spacing: f64,
+) -> usize {
+    if part.positions.is_empty() || !(spacing.is_finite() && spacing > 0.0) {
+        return 0;
+    }
+    let bulk = part.positions.iter().copied().sum::<DVec3>() / part.positions.len() as f64;
+    // How far under the surface a point lacks, and the way in at its closest point.
+    let lacks = |p: DVec3| -> Option<(f64, DVec3)> {
+        let near = side.nearest(p, reach)?;
+        let need = near.distance + margin;
+        (need > 0.0).then(|| (need, -side.normal_at(&near)))
+    };
+    let mut moved = vec![false; part.positions.len()];
+    let mut last = vec![DVec3::ZERO; part.positions.len()];
+    // After the first round only triangles with a corner that just moved can lack.
+    let mut stirred = vec![true; part.positions.len()];
+    for _ in 0..DRAW_ROUNDS {
+        // How deep each corner lies (`near_enough`).
+        let depth: Vec<f64> = part
+            .positions
+            .par_iter()
+            .map(|p| side.signed(*p, reach).unwrap_or(-reach))
+            .collect();
+        let need: Vec<([u32; 3], f64, DVec3)> = (0..part.triangles.len())
+            .into_par_iter()
+            .filter(|&t| part.triangles[t].iter().any(|&v| stirred[v as usize]))
+            .filter(|&t| near_enough(part, t, &depth, margin))
+            .filter_map(|t| {
+                part.triangle_points(t, spacing)
+                    .into_iter()
+                    .filter_map(lacks)
+                    .max_by(|x, y| x.0.total_cmp(&y.0))
+                    .map(|(d, dir)| (part.triangles[t], d, dir))
+            })
+            .collect();
+        if need.is_empty() {
+            break;
+        }
+        stirred.fill(false);
+        let mut by = vec![(0.0f64, DVec3::ZERO); part.positions.len()];
+        for (corners, d, dir) in need {
+            for v in corners {
+                let b = &mut by[v as usize];
+                if d > b.0 {
+                    *b = (d, dir);
+                }
+            }
+        }
+        for (i, (d, dir)) in by.into_iter().enumerate() {
+            if d > 0.0 {
+                // In the fold of a flexed joint the nearest skin swaps between the fold's
+                // two sides, whose ways in oppose: into the fold (between them), or where
+                // they face each other across a thin gap, into the side the muscle's bulk
+                // lies in.
+                let p = part.positions[i];
+                let dir = if dir.dot(last[i]) >= 0.0 {
+                    dir
+                } else if (dir + last[i]).length() > FOLD_BISECTOR {
+                    (dir + last[i]).normalize()
+                } else if dir.dot(bulk - p) >= last[i].dot(bulk - p) {
+                    dir
+                } else {
+                    last[i]
+                };
+                part.positions[i] = p + dir * d;
+                last[i] = dir;
+                moved[i] = true;
+                stirred[i] = true;
+            }
+        }
+    }
+    moved.iter().filter(|m| **m).count()
+}
+
+/// Whether any point of `part`'s triangle `t` can lie outside the surface or less than
+/// `margin` inside it, its corners lying `depth` (signed, positive outside) from it: a
+/// signed distance changes no faster than the point moves, so a point of the triangle
+/// lies no farther out than any corner's depth plus the triangle's longest edge.
+pub fn near_enough(part: &TriMesh, t: usize, depth: &[f64], margin: f64) -> bool {
+    let deepest = part.triangles[t]
+        .iter()
+        .map(|&v| depth.get(v as usize).copied().unwrap_or(f64::NEG_INFINITY))
+        .fold(f64::INFINITY, f64::min);
+    deepest + part.longest_edge(t) + margin > 0.0
+}
+
 /// Rounds of averaging that turn the vertex normals of a pushed region into the
 /// directions it is pushed along.
 const DIRECTION_ROUNDS: usize = 8;
@@ -372,6 +504,49 @@ mod tests {
             let [a, b, c] = t.map(|v| soft.positions[v as usize]);
             let s = side.signed((a + b + c) / 3.0, 0.2).expect("near");
             assert!(s < 0.0, "a triangle comes {s} m out between its corners");
+        }
+    }
+
+    #[test]
+    fn a_muscle_across_a_dent_in_the_skin_is_drawn_in_under_it_between_its_corners_too() {
+        // A skin with a 3 cm dent at +x, and a long coarse part lying across it whose
+        // middle (vertices and faces) stands out of the dent and whose ends are inside.
+        let mut skin = sphere();
+        for p in &mut skin.positions {
+            let angle = p.normalize().dot(DVec3::X).clamp(-1.0, 1.0).acos();
+            *p -= p.normalize() * (0.03 * (-(angle / 0.35).powi(2)).exp());
+        }
+        let side = SurfaceSide::new(&skin);
+        let mut part = shapes::ellipsoid_oriented(
+            DVec3::new(0.07, 0.0, 0.0),
+            glam::DMat3::IDENTITY,
+            DVec3::new(0.012, 0.06, 0.012),
+            8,
+            6,
+        );
+        let lacking = |m: &TriMesh| {
+            (0..m.triangles.len())
+                .flat_map(|t| m.triangle_points(t, 0.005))
+                .filter(|p| side.signed(*p, 0.1).is_some_and(|d| d > -0.001 + 1e-9))
+                .count()
+        };
+        assert!(
+            lacking(&part) > 0,
+            "the part does not come out to begin with"
+        );
+        let before = part.clone();
+        let moved = draw_in(&side, &mut part, 0.001, 0.1, 0.005);
+        assert!(moved > 0 && moved < part.positions.len(), "{moved}");
+        let worst = (0..part.triangles.len())
+            .flat_map(|t| part.triangle_points(t, 0.005))
+            .filter_map(|p| side.signed(p, 0.1))
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(lacking(&part), 0, "part of it still comes out: {worst}");
+        // Its ends, deep under the skin away from the dent, stay.
+        for (p, q) in part.positions.iter().zip(&before.positions) {
+            if q.y.abs() > 0.055 {
+                assert_eq!(p, q);
+            }
         }
     }
 

@@ -170,42 +170,82 @@ impl TriMesh {
         if !(spacing.is_finite() && spacing > 0.0) {
             return points;
         }
-        for t in &self.triangles {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                // Each edge once: shared edges run both ways between two triangles.
-                if a > b {
-                    continue;
-                }
-                let (p, q) = (self.positions[a as usize], self.positions[b as usize]);
-                let n = (p.distance(q) / spacing).ceil() as usize;
-                points.extend((1..n).map(|i| p.lerp(q, i as f64 / n as f64)));
-            }
+        // Each edge once, though two triangles share it (or one, in part of a surface).
+        let mut edges: Vec<(u32, u32)> = self
+            .triangles
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]))))
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        for (a, b) in edges {
+            let (p, q) = (self.positions[a as usize], self.positions[b as usize]);
+            let n = (p.distance(q) / spacing).ceil() as usize;
+            points.extend((1..n).map(|i| p.lerp(q, i as f64 / n as f64)));
         }
         points
     }
 
-    /// Points inside every triangle with an edge longer than `spacing`, on a barycentric
-    /// grid at most `spacing` apart (edges and corners left out: [`TriMesh::edge_points`]
-    /// and the vertices). A flat triangle spanning a concave surface (a rib's outer face
-    /// across the groove behind the elbow) comes out of it between its edges.
+    /// Points inside every triangle with an edge longer than `spacing`, at most `spacing`
+    /// apart (edges and corners left out: [`TriMesh::edge_points`] and the vertices). A
+    /// flat triangle spanning a concave surface (a rib's outer face across the groove
+    /// behind the elbow) comes out of it between its edges.
     pub fn face_points(&self, spacing: f64) -> Vec<DVec3> {
         let mut points = Vec::new();
         if !(spacing.is_finite() && spacing > 0.0) {
             return points;
         }
         for t in 0..self.triangles.len() {
-            let [a, b, c] = self.corners(t);
-            let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
-            let n = ((longest / spacing).ceil() as usize).min(MAX_FACE_STEPS);
-            for i in 1..n {
-                for j in 1..n - i {
-                    let k = n - i - j;
-                    points.push((a * i as f64 + b * j as f64 + c * k as f64) / n as f64);
+            self.strips(t, spacing, false, &mut points);
+        }
+        points
+    }
+
+    /// Triangle `t`'s points at most `spacing` apart, corners and edges included.
+    pub fn triangle_points(&self, t: usize, spacing: f64) -> Vec<DVec3> {
+        let mut points = Vec::new();
+        if spacing.is_finite() && spacing > 0.0 {
+            self.strips(t, spacing, true, &mut points);
+        } else {
+            points.extend(self.corners(t));
+        }
+        points
+    }
+
+    /// The length of triangle `t`'s longest edge.
+    pub fn longest_edge(&self, t: usize) -> f64 {
+        let [a, b, c] = self.corners(t);
+        a.distance(b).max(b.distance(c)).max(c.distance(a))
+    }
+
+    /// Triangle `t` sampled in strips parallel to its shortest edge, each at most
+    /// `spacing` from the next and sampled at most `spacing` apart: as many points as its
+    /// area and outline need (a rib's sliver gets a row, not a square grid), at most
+    /// [`MAX_FACE_STEPS`] strips and points a strip. `boundary`: the corners and edges too.
+    fn strips(&self, t: usize, spacing: f64, boundary: bool, out: &mut Vec<DVec3>) {
+        let [p0, p1, p2] = self.corners(t);
+        // The apex faces the shortest edge.
+        let lengths = [p1.distance(p2), p2.distance(p0), p0.distance(p1)];
+        let k = (0..3)
+            .min_by(|&x, &y| lengths[x].total_cmp(&lengths[y]))
+            .unwrap_or(0);
+        let [a, b, c] = [[p0, p1, p2], [p1, p2, p0], [p2, p0, p1]][k];
+        let n =
+            ((a.distance(b).max(a.distance(c)) / spacing).ceil() as usize).clamp(1, MAX_FACE_STEPS);
+        if boundary {
+            out.push(a);
+        }
+        for i in 1..=n {
+            let f = i as f64 / n as f64;
+            let (p, q) = (a.lerp(b, f), a.lerp(c, f));
+            let m = ((p.distance(q) / spacing).ceil() as usize).clamp(1, MAX_FACE_STEPS);
+            for j in 0..=m {
+                let on_edge = i == n || j == 0 || j == m;
+                if boundary || !on_edge {
+                    out.push(p.lerp(q, j as f64 / m as f64));
                 }
             }
         }
-        points
     }
 
     /// Each vertex's neighbours through triangle edges, sorted and without duplicates.
@@ -388,6 +428,16 @@ mod tests {
     use super::*;
     use crate::geometry::shapes;
 
+    /// Whether every point of `m`'s triangles (on a fine grid) lies within `spacing` of
+    /// one of `samples`.
+    fn covers(m: &TriMesh, samples: &[DVec3], spacing: f64) -> bool {
+        (0..m.triangles.len()).all(|t| {
+            m.triangle_points(t, spacing / 8.0)
+                .iter()
+                .all(|q| samples.iter().any(|s| s.distance(*q) <= spacing))
+        })
+    }
+
     #[test]
     fn a_large_triangle_gets_points_inside_it_and_a_small_one_none() {
         let m = TriMesh::new(
@@ -399,10 +449,36 @@ mod tests {
             vec![[0, 1, 2]],
         );
         let p = m.face_points(0.025);
-        // The hypotenuse's 0.141 m in 6 steps: the grid's (6-1)(6-2)/2 = 10 inner points.
-        assert_eq!(p.len(), 10, "{p:?}");
-        assert!(p.iter().all(|q| q.x > 0.0 && q.y > 0.0 && q.x + q.y < 0.1));
+        assert!(!p.is_empty());
+        assert!(
+            p.iter()
+                .all(|q| q.x > 0.0 && q.y > 0.0 && q.x + q.y < 0.1 - 1e-12)
+        );
+        // With its edges' points and its corners, no point of it is farther than the
+        // spacing from one.
+        let mut all = p.clone();
+        all.extend(m.edge_points(0.025));
+        all.extend(m.positions.iter().copied());
+        assert!(covers(&m, &all, 0.025));
+        assert!(covers(&m, &m.triangle_points(0, 0.025), 0.025));
         assert!(m.face_points(1.0).is_empty() && m.face_points(f64::NAN).is_empty());
+    }
+
+    #[test]
+    fn a_sliver_gets_a_row_of_points_not_a_grid() {
+        // A rib's face: 30 cm long, 1 cm wide.
+        let m = TriMesh::new(
+            vec![
+                DVec3::ZERO,
+                DVec3::new(0.3, 0.0, 0.0),
+                DVec3::new(0.3, 0.01, 0.0),
+            ],
+            vec![[0, 1, 2]],
+        );
+        let p = m.triangle_points(0, 0.01);
+        assert!(covers(&m, &p, 0.01));
+        // One strip a centimetre, two or three points each; a square grid would take 465.
+        assert!(p.len() < 100, "{} points", p.len());
     }
 
     #[test]

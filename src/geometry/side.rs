@@ -1,6 +1,7 @@
 //! Which side of a closed surface a point lies on, and how far from it: the closest point
-//! on the triangles, the side by the surface's interpolated normal there, confirmed by ray
-//! crossings where the normal says outside (near a crease or a thin part it can mislead).
+//! on the triangles, the side by the surface's interpolated normal there, confirmed by how
+//! many times the surface winds around the point (ray crossings out less those in) where
+//! the normal says outside (near a crease or a thin part it can mislead).
 
 use super::{Bvh, TriMesh};
 use glam::DVec3;
@@ -55,7 +56,7 @@ impl SurfaceSide {
     /// (or has no triangles).
     pub fn nearest(&self, p: DVec3, reach: f64) -> Option<Nearest> {
         let (c, near, by_normal) = self.closest(p, reach)?;
-        let out = by_normal && self.crossings(p).is_multiple_of(2);
+        let out = by_normal && self.outside_by_rays(p);
         Some(Nearest {
             distance: if out { c } else { -c },
             ..near
@@ -74,7 +75,7 @@ impl SurfaceSide {
         }
         // Near a pointed end the interpolated normal can say inside for a point outside:
         // the crossings decide.
-        let out = self.crossings(p).is_multiple_of(2);
+        let out = self.outside_by_rays(p);
         if out && c >= margin {
             return None;
         }
@@ -111,10 +112,11 @@ impl SurfaceSide {
         self.closest(p, reach).map(|(_, near, _)| near)
     }
 
-    /// Whether `p` is outside the surface by ray crossings alone (where the surface runs
-    /// through itself, a point between the two sheets counts as outside too).
+    /// Whether `p` is outside the surface by ray crossings alone: the surface winds
+    /// around it no times (where it runs through itself, a point inside both sheets is
+    /// inside).
     pub fn outside(&self, p: DVec3) -> bool {
-        self.crossings(p).is_multiple_of(2)
+        self.outside_by_rays(p)
     }
 
     /// Distance along the ray from `p` in direction `dir` (unit) to the first triangle it
@@ -130,7 +132,7 @@ impl SurfaceSide {
         let (Some(p), Some(n)) = (self.positions.get(v), self.normals.get(v)) else {
             return false;
         };
-        self.crossings(*p + *n * 1e-5).is_multiple_of(2)
+        self.outside_by_rays(*p + *n * 1e-5)
     }
 
     /// The point on the surface that `near` names.
@@ -150,20 +152,36 @@ impl SurfaceSide {
         self.nearest(p, reach).map(|n| n.distance)
     }
 
-    /// How many times a ray from `p` (in a fixed direction, oblique to the body's axes)
-    /// crosses the surface.
-    fn crossings(&self, p: DVec3) -> usize {
+    /// How many times the surface winds around `p`: along a ray from `p` (in a fixed
+    /// direction, oblique to the body's axes), the crossings out of it less those into it.
+    /// Where a bend runs one sheet of skin through another, a point inside both is
+    /// inside twice (an even count of crossings would call it outside, though a viewer
+    /// sees nothing of it).
+    fn winding(&self, p: DVec3) -> i64 {
         let dir = DVec3::new(0.31, 0.87, 0.38).normalize();
         let mut t = 0.0;
         let mut n = 0;
+        let mut winding = 0;
         while let Some(hit) = self.bvh.cast_ray(p, dir, t, 100.0) {
             n += 1;
             t = hit.t + 1e-7;
+            let [a, b, c] =
+                self.triangles[hit.triangle as usize].map(|i| self.positions[i as usize]);
+            winding += if (b - a).cross(c - a).dot(dir) > 0.0 {
+                1
+            } else {
+                -1
+            };
             if n > 1000 {
                 break;
             }
         }
-        n
+        winding
+    }
+
+    /// Whether the surface winds around `p` no times ([`SurfaceSide::winding`]).
+    fn outside_by_rays(&self, p: DVec3) -> bool {
+        self.winding(p) <= 0
     }
 }
 

@@ -49,18 +49,42 @@ impl ComponentsOutside {
     }
 }
 
-/// Points of a bone's surface between its vertices are looked at this far apart, metres.
-pub const BONE_POINT_SPACING_M: f64 = 0.01;
+/// Points of a component's surface between its vertices are looked at this far apart,
+/// metres.
+pub const SURFACE_POINT_SPACING_M: f64 = 0.01;
 
-/// Points along `bone`'s long edges and inside its large triangles, at most
-/// [`BONE_POINT_SPACING_M`] apart: a rib's long thin triangles cross the skin with every
-/// vertex under it, and its flat outer faces span the skin's groove behind the elbow
-/// (three.js showed the demo pony's 6th to 9th ribs 2-6 mm through its rest skin with
-/// every rib vertex and edge 1 mm under it).
-pub fn bone_points(bone: &crate::geometry::TriMesh) -> Vec<DVec3> {
-    let mut p = bone.edge_points(BONE_POINT_SPACING_M);
-    p.extend(bone.face_points(BONE_POINT_SPACING_M));
+/// Points along `part`'s long edges and inside its large triangles, at most
+/// [`SURFACE_POINT_SPACING_M`] apart: a rib's long thin triangles cross the skin with
+/// every vertex under it, and its flat outer faces span the skin's groove behind the
+/// elbow (three.js showed the demo pony's 6th to 9th ribs 2-6 mm through its rest skin
+/// with every rib vertex and edge 1 mm under it); a muscle's octagonal faces, a slice
+/// apart, do the same where the skin is concave over it.
+pub fn surface_points(part: &crate::geometry::TriMesh) -> Vec<DVec3> {
+    let mut p = part.edge_points(SURFACE_POINT_SPACING_M);
+    p.extend(part.face_points(SURFACE_POINT_SPACING_M));
     p
+}
+
+/// [`surface_points`] of the triangles of `part` that can come out of the skin `side` is
+/// built on or within `margin` of it (`cover::near_enough`, its vertices' depths looked
+/// for within [`DIP_REACH_M`]): a bone or muscle deep inside gives none, at a fraction of
+/// the cost.
+pub fn surface_points_near(
+    side: &SurfaceSide,
+    part: &crate::geometry::TriMesh,
+    margin: f64,
+) -> Vec<DVec3> {
+    use rayon::prelude::*;
+    let depth: Vec<f64> = part
+        .positions
+        .par_iter()
+        .map(|p| side.signed(*p, DIP_REACH_M).unwrap_or(-DIP_REACH_M))
+        .collect();
+    let near: Vec<[u32; 3]> = (0..part.triangles.len())
+        .filter(|&t| crate::geometry::cover::near_enough(part, t, &depth, margin))
+        .map(|t| part.triangles[t])
+        .collect();
+    surface_points(&crate::geometry::TriMesh::new(part.positions.clone(), near))
 }
 
 /// A component vertex this far outside the skin shows through it, millimetres.
@@ -71,25 +95,36 @@ const SEARCH_M: f64 = 0.3;
 
 /// The components of `model` (in the pose its segments stand in) against its skin.
 pub fn components_outside(model: &Canonical) -> ComponentsOutside {
-    let mut parts: Vec<(String, crate::geometry::TriMesh)> = Vec::new();
-    for (b, m) in model.bones.iter().zip(model.bone_meshes_world()) {
-        // Its surface between the vertices too, under the bone's name ([`bone_points`]).
-        let between = crate::geometry::TriMesh::new(bone_points(&m), Vec::new());
-        parts.push((format!("bone {}", b.name), m));
-        parts.push((format!("bone {}", b.name), between));
+    if model.skin.mesh.triangles.is_empty() {
+        return ComponentsOutside::default();
     }
-    for (k, m) in model.muscles.iter().zip(model.muscle_meshes_world()) {
-        parts.push((format!("muscle {}", k.name), m));
+    let side = SurfaceSide::new(&model.skin.mesh);
+    let mut parts: Vec<(String, crate::geometry::TriMesh)> = Vec::new();
+    // Each firm part's surface between its vertices too, where near the skin, under its
+    // name ([`surface_points_near`]).
+    let firm = model
+        .bones
+        .iter()
+        .map(|b| format!("bone {}", b.name))
+        .zip(model.bone_meshes_world())
+        .chain(
+            model
+                .muscles
+                .iter()
+                .map(|m| format!("muscle {}", m.name))
+                .zip(model.muscle_meshes_world()),
+        );
+    for (name, m) in firm {
+        let near = surface_points_near(&side, &m, CoverOptions::default().margin);
+        parts.push((name.clone(), m));
+        parts.push((name, crate::geometry::TriMesh::new(near, Vec::new())));
     }
     for (t, m) in model.tissues.iter().zip(model.tissue_meshes_world()) {
         parts.push((format!("tissue {}", t.name), m));
     }
     let named: Vec<(&str, &crate::geometry::TriMesh)> =
         parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
-    if model.skin.mesh.triangles.is_empty() {
-        return ComponentsOutside::default();
-    }
-    outside_of(&SurfaceSide::new(&model.skin.mesh), &named)
+    outside_of(&side, &named)
 }
 
 /// Named components (world frame) against the skin `side` is built on: how far their
@@ -100,7 +135,7 @@ pub fn outside_of(
 ) -> ComponentsOutside {
     use rayon::prelude::*;
     let mut out = Reaches::new(parts);
-    // A part of points alone (a bone's surface between its vertices, [`bone_points`]) is
+    // A part of points alone (a surface between its vertices, [`surface_points`]) is
     // looked at near the skin only: its vertices tell where it reaches farther out.
     let found: Vec<Vec<f64>> = parts
         .par_iter()
@@ -285,6 +320,7 @@ impl Settled {
 /// creases into one between them: [`cover_dips`]). A tape fit's skin barely moves: the
 /// tissue gives way first.
 pub fn settle(model: &mut Canonical) -> Settled {
+    use rayon::prelude::*;
     if model.skin.mesh.triangles.is_empty() {
         return Settled::default();
     }
@@ -294,9 +330,9 @@ pub fn settle(model: &mut Canonical) -> Settled {
     let (tissue_drawn_in_mm, tissues) = fit_tissues_under(&side, model, options.margin);
     let firm = firm_meshes(model);
     let dips = exposed_dips(&side, &firm, options.margin);
-    let between: Vec<DVec3> = firm[..model.bones.len().min(firm.len())]
-        .iter()
-        .flat_map(bone_points)
+    let between: Vec<DVec3> = firm
+        .par_iter()
+        .flat_map_iter(|m| surface_points_near(&side, m, options.margin))
         .collect();
     let mut views: Vec<&[DVec3]> = firm.iter().map(|m| &m.positions[..]).collect();
     views.push(&dips);
