@@ -252,8 +252,8 @@ pub fn tuck(
     touched.iter().filter(|t| **t).count()
 }
 
-/// Rounds of [`draw_in`]: a corner drawn toward the axis moves the triangle's points
-/// partly along the surface's normal, so one round takes them part of the way.
+/// Rounds of [`draw_in`]: a corner moved in along the normal at its triangle's worst point
+/// moves the triangle's other points only part of the way, so one round fixes part of it.
 const DRAW_ROUNDS: usize = 12;
 
 /// Two opposed ways in of [`draw_in`] (unit) whose sum is shorter than this face each
@@ -261,8 +261,8 @@ const DRAW_ROUNDS: usize = 12;
 const FOLD_BISECTOR: f64 = 0.5;
 
 /// Draws a muscle (`part`, a closed mesh) in under the closed surface `side` wherever its
-/// surface comes out of it or within `margin` of it, at its corners or between them (a
-/// grid `spacing` apart over each face): the triangle's corners move in along the
+/// surface comes out of it or within `margin` of it, at its corners or between them
+/// (points `spacing` apart over each face, [`TriMesh::triangle_points`]): the triangle's corners move in along the
 /// surface's normal at its worst point by as much as that point lacks, for a few rounds.
 /// Parts farther than `reach` inside are not looked at. Returns how many vertices moved.
 /// A muscle's octagonal faces span a slice's length, several centimetres on a long one;
