@@ -47,6 +47,8 @@ struct Node {
 #[derive(Clone, Debug)]
 pub struct Bvh {
     tris: Vec<[DVec3; 3]>,
+    /// Each triangle's plane (unit normal, offset), to skip one that cannot be nearer.
+    planes: Vec<(DVec3, f64)>,
     order: Vec<u32>,
     nodes: Vec<Node>,
 }
@@ -63,7 +65,13 @@ impl Bvh {
         if !tris.is_empty() {
             build(&tris, &centroids, &mut order, 0, tris.len(), &mut nodes);
         }
-        Self { tris, order, nodes }
+        let planes = tris.iter().map(plane).collect();
+        Self {
+            tris,
+            planes,
+            order,
+            nodes,
+        }
     }
 
     /// Number of triangles indexed.
@@ -113,22 +121,62 @@ impl Bvh {
         best
     }
 
-    /// The closest point on any triangle to `p`, searching no farther than `max_dist`.
-    pub fn closest_point(&self, p: DVec3, max_dist: f64) -> Option<ClosestPoint> {
-        if self.nodes.is_empty() {
-            return None;
+    /// Every hit along `dir` (need not be unit) nearer than `max_t`, nearest first, hits
+    /// at the same distance in the order [`Bvh::cast_ray`] meets them: one walk of the
+    /// tree for what casting again past each hit finds one at a time.
+    pub fn ray_hits(&self, origin: DVec3, dir: DVec3, max_t: f64) -> Vec<RayHit> {
+        let dir = dir.normalize_or_zero();
+        let mut hits: Vec<(usize, RayHit)> = Vec::new();
+        if self.nodes.is_empty() || dir == DVec3::ZERO {
+            return Vec::new();
         }
-        let mut best: Option<ClosestPoint> = None;
-        let mut limit2 = max_dist * max_dist;
+        let inv = DVec3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
         let mut stack = vec![0u32];
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n as usize];
-            let d = p.clamp(node.lo, node.hi) - p;
-            if d.length_squared() > limit2 {
+            if !slab(node.lo, node.hi, origin, inv, max_t) {
                 continue;
             }
             if node.count > 0 {
                 for &ti in &self.order[node.start as usize..(node.start + node.count) as usize] {
+                    let hit = ray_triangle(origin, dir, &self.tris[ti as usize]);
+                    if let Some((t, u, v)) = hit.filter(|h| h.0 >= 0.0 && h.0 < max_t) {
+                        let triangle = ti;
+                        hits.push((hits.len(), RayHit { t, triangle, u, v }));
+                    }
+                }
+            } else {
+                stack.push(node.left);
+                stack.push(node.right);
+            }
+        }
+        hits.sort_by(|a, b| a.1.t.total_cmp(&b.1.t).then(a.0.cmp(&b.0)));
+        hits.into_iter().map(|h| h.1).collect()
+    }
+
+    /// The closest point on any triangle to `p`, searching no farther than `max_dist`.
+    pub fn closest_point(&self, p: DVec3, max_dist: f64) -> Option<ClosestPoint> {
+        let root = self.nodes.first()?;
+        let mut best: Option<ClosestPoint> = None;
+        let mut limit2 = max_dist * max_dist;
+        // Each node waits with the squared distance to its box, computed once: it is
+        // looked at only if that is still within the bound when it comes off the stack.
+        let mut stack = Stack::new();
+        stack.push(box_distance2(p, root), 0);
+        while let Some((d2, n)) = stack.pop() {
+            if d2 > limit2 {
+                continue;
+            }
+            let node = &self.nodes[n as usize];
+            if node.count > 0 {
+                for &ti in &self.order[node.start as usize..(node.start + node.count) as usize] {
+                    // A triangle whose plane lies beyond the bound cannot hold a nearer
+                    // point; the slack keeps rounding from dropping a tie.
+                    let (normal, offset) = self.planes[ti as usize];
+                    let h = normal.dot(p) - offset;
+                    if h * h > limit2 * PLANE_SLACK {
+                        continue;
+                    }
                     let q = closest_on_triangle(p, &self.tris[ti as usize]);
                     let d2 = (q - p).length_squared();
                     if d2 <= limit2 {
@@ -142,22 +190,61 @@ impl Bvh {
                 }
             } else {
                 // Visit the nearer child first so the bound shrinks sooner.
-                let (a, b) = (
-                    &self.nodes[node.left as usize],
-                    &self.nodes[node.right as usize],
-                );
-                let da = (p.clamp(a.lo, a.hi) - p).length_squared();
-                let db = (p.clamp(b.lo, b.hi) - p).length_squared();
+                let da = box_distance2(p, &self.nodes[node.left as usize]);
+                let db = box_distance2(p, &self.nodes[node.right as usize]);
                 if da < db {
-                    stack.push(node.right);
-                    stack.push(node.left);
+                    stack.push(db, node.right);
+                    stack.push(da, node.left);
                 } else {
-                    stack.push(node.left);
-                    stack.push(node.right);
+                    stack.push(da, node.left);
+                    stack.push(db, node.right);
                 }
             }
         }
         best
+    }
+}
+
+/// A triangle is skipped when the square of its plane's distance exceeds the bound's by
+/// more than this factor: far above a float's rounding, far below what a skip saves.
+const PLANE_SLACK: f64 = 1.0 + 1e-9;
+
+/// Squared distance from `p` to a node's box (0 inside it).
+fn box_distance2(p: DVec3, node: &Node) -> f64 {
+    (p.clamp(node.lo, node.hi) - p).length_squared()
+}
+
+/// The unit normal and offset of a triangle's plane (zero for a degenerate one, which
+/// is then never skipped).
+fn plane(t: &[DVec3; 3]) -> (DVec3, f64) {
+    let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+    (n, n.dot(t[0]))
+}
+
+/// The nodes waiting in a closest-point search, on the call's own stack: a median-split
+/// tree over at most `u32::MAX` triangles is at most 32 levels deep, and a depth-first
+/// walk holds at most one waiting sibling per level.
+struct Stack {
+    items: [(f64, u32); 64],
+    len: usize,
+}
+
+impl Stack {
+    fn new() -> Self {
+        Stack {
+            items: [(0.0, 0); 64],
+            len: 0,
+        }
+    }
+
+    fn push(&mut self, d2: f64, node: u32) {
+        self.items[self.len] = (d2, node);
+        self.len += 1;
+    }
+
+    fn pop(&mut self) -> Option<(f64, u32)> {
+        self.len = self.len.checked_sub(1)?;
+        Some(self.items[self.len])
     }
 }
 
@@ -306,6 +393,37 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn every_hit_along_a_ray_is_what_casting_again_past_each_one_finds(
+            x in -2.0f64..2.0, y in -2.0f64..2.0, z in -2.0f64..2.0,
+            dx in -1.0f64..1.0, dy in -1.0f64..1.0, dz in -1.0f64..1.0,
+        ) {
+            // Two spheres, one inside the other: a ray crosses up to four sheets.
+            let mut m = shapes::ellipsoid(DVec3::ZERO, DVec3::new(1.0, 0.5, 0.7), 16, 8);
+            let inner = shapes::ellipsoid(DVec3::ZERO, DVec3::splat(0.3), 12, 6);
+            let base = m.positions.len() as u32;
+            m.positions.extend(inner.positions);
+            m.triangles.extend(inner.triangles.iter().map(|t| t.map(|v| v + base)));
+            let b = Bvh::new(&m);
+            let (p, d) = (DVec3::new(x, y, z), DVec3::new(dx, dy, dz));
+            let mut one_by_one = Vec::new();
+            let mut t = 0.0;
+            while let Some(h) = b.cast_ray(p, d, t, 100.0) {
+                one_by_one.push(h);
+                t = h.t + 1e-7;
+            }
+            let mut all = b.ray_hits(p, d, 100.0);
+            let mut t = 0.0;
+            all.retain(|h| {
+                let keep = h.t >= t;
+                if keep {
+                    t = h.t + 1e-7;
+                }
+                keep
+            });
+            prop_assert_eq!(all, one_by_one);
+        }
+
         #[test]
         fn closest_point_matches_brute_force(x in -2.0f64..2.0, y in -2.0f64..2.0, z in -2.0f64..2.0) {
             let m = shapes::ellipsoid(DVec3::ZERO, DVec3::new(1.0, 0.5, 0.7), 16, 8);

@@ -290,13 +290,20 @@ pub fn draw_in(
     let mut last = vec![DVec3::ZERO; part.positions.len()];
     // After the first round only triangles with a corner that just moved can lack.
     let mut stirred = vec![true; part.positions.len()];
-    for _ in 0..DRAW_ROUNDS {
-        // How deep each corner lies (`near_enough`).
-        let depth: Vec<f64> = part
-            .positions
-            .par_iter()
-            .map(|p| side.signed(*p, reach).unwrap_or(-reach))
-            .collect();
+    // How deep each corner lies (`near_enough`); a round changes it only where it moved.
+    let depth_of = |p: DVec3| side.signed(p, reach).unwrap_or(-reach);
+    let mut depth: Vec<f64> = part.positions.par_iter().map(|p| depth_of(*p)).collect();
+    for round in 0..DRAW_ROUNDS {
+        if round > 0 {
+            let fresh: Vec<(usize, f64)> = (0..part.positions.len())
+                .into_par_iter()
+                .filter(|&i| stirred[i])
+                .map(|i| (i, depth_of(part.positions[i])))
+                .collect();
+            for (i, d) in fresh {
+                depth[i] = d;
+            }
+        }
         let need: Vec<([u32; 3], f64, DVec3)> = (0..part.triangles.len())
             .into_par_iter()
             .filter(|&t| part.triangles[t].iter().any(|&v| stirred[v as usize]))

@@ -166,6 +166,33 @@ impl TriMesh {
     /// left out: they are vertices). A thin part's long triangles (a rib) can cross a
     /// surface with every vertex on one side of it; these points find where.
     pub fn edge_points(&self, spacing: f64) -> Vec<DVec3> {
+        self.edge_samples(spacing)
+            .into_iter()
+            .map(|s| s.0)
+            .collect()
+    }
+
+    /// Points inside every triangle with an edge longer than `spacing`, at most `spacing`
+    /// apart (edges and corners left out: [`TriMesh::edge_points`] and the vertices). A
+    /// flat triangle spanning a concave surface (a rib's outer face across the groove
+    /// behind the elbow) comes out of it between its edges.
+    pub fn face_points(&self, spacing: f64) -> Vec<DVec3> {
+        self.face_samples(spacing)
+            .into_iter()
+            .map(|s| s.0)
+            .collect()
+    }
+
+    /// [`TriMesh::edge_points`] then [`TriMesh::face_points`], each with the vertices of
+    /// the edge or triangle it lies on (an edge's second end repeated): a caller that
+    /// knows how far its vertices lie from something bounds each point by them.
+    pub fn between_samples(&self, spacing: f64) -> Vec<(DVec3, [u32; 3])> {
+        let mut samples = self.edge_samples(spacing);
+        samples.extend(self.face_samples(spacing));
+        samples
+    }
+
+    fn edge_samples(&self, spacing: f64) -> Vec<(DVec3, [u32; 3])> {
         let mut points = Vec::new();
         if !(spacing.is_finite() && spacing > 0.0) {
             return points;
@@ -181,24 +208,23 @@ impl TriMesh {
         for (a, b) in edges {
             let (p, q) = (self.positions[a as usize], self.positions[b as usize]);
             let n = (p.distance(q) / spacing).ceil() as usize;
-            points.extend((1..n).map(|i| p.lerp(q, i as f64 / n as f64)));
+            points.extend((1..n).map(|i| (p.lerp(q, i as f64 / n as f64), [a, b, b])));
         }
         points
     }
 
-    /// Points inside every triangle with an edge longer than `spacing`, at most `spacing`
-    /// apart (edges and corners left out: [`TriMesh::edge_points`] and the vertices). A
-    /// flat triangle spanning a concave surface (a rib's outer face across the groove
-    /// behind the elbow) comes out of it between its edges.
-    pub fn face_points(&self, spacing: f64) -> Vec<DVec3> {
-        let mut points = Vec::new();
+    fn face_samples(&self, spacing: f64) -> Vec<(DVec3, [u32; 3])> {
+        let mut samples = Vec::new();
         if !(spacing.is_finite() && spacing > 0.0) {
-            return points;
+            return samples;
         }
-        for t in 0..self.triangles.len() {
+        let mut points = Vec::new();
+        for (t, corners) in self.triangles.iter().enumerate() {
+            points.clear();
             self.strips(t, spacing, false, &mut points);
+            samples.extend(points.iter().map(|p| (*p, *corners)));
         }
-        points
+        samples
     }
 
     /// Triangle `t`'s points at most `spacing` apart, corners and edges included.

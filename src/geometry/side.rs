@@ -6,6 +6,10 @@
 use super::{Bvh, TriMesh};
 use glam::DVec3;
 
+/// Crossings a winding number counts at most along its ray: a bound on a malformed
+/// surface's cost, far above any horse's sheets.
+const MAX_CROSSINGS: usize = 1001;
+
 /// A closed triangle surface ready for side queries.
 #[derive(Clone, Debug)]
 pub struct SurfaceSide {
@@ -159,12 +163,18 @@ impl SurfaceSide {
     /// sees nothing of it).
     fn winding(&self, p: DVec3) -> i64 {
         let dir = DVec3::new(0.31, 0.87, 0.38).normalize();
-        let mut t = 0.0;
-        let mut n = 0;
+        // A ray through an edge or a vertex meets its triangles at the same distance:
+        // counted once, as one crossing.
+        let mut past = 0.0;
         let mut winding = 0;
-        while let Some(hit) = self.bvh.cast_ray(p, dir, t, 100.0) {
-            n += 1;
-            t = hit.t + 1e-7;
+        let crossings = self.bvh.ray_hits(p, dir, 100.0).into_iter().filter(|hit| {
+            let next = hit.t >= past;
+            if next {
+                past = hit.t + 1e-7;
+            }
+            next
+        });
+        for hit in crossings.take(MAX_CROSSINGS) {
             let [a, b, c] =
                 self.triangles[hit.triangle as usize].map(|i| self.positions[i as usize]);
             winding += if (b - a).cross(c - a).dot(dir) > 0.0 {
@@ -172,14 +182,9 @@ impl SurfaceSide {
             } else {
                 -1
             };
-            if n > 1000 {
-                break;
-            }
         }
         winding
     }
-
-    /// Whether the surface winds around `p` no times ([`SurfaceSide::winding`]).
     fn outside_by_rays(&self, p: DVec3) -> bool {
         self.winding(p) <= 0
     }

@@ -65,10 +65,12 @@ pub fn surface_points(part: &crate::geometry::TriMesh) -> Vec<DVec3> {
     p
 }
 
-/// [`surface_points`] of the triangles of `part` that can come out of the skin `side` is
-/// built on or within `margin` of it (`cover::near_enough`, its vertices' depths looked
-/// for within [`DIP_REACH_M`]): a bone or muscle deep inside gives none, at a fraction of
-/// the cost.
+/// [`surface_points`] of `part` that can come out of the skin `side` is built on or
+/// within `margin` of it, its vertices' depths looked for within [`DIP_REACH_M`]: a
+/// signed distance changes no faster than the point moves, so a point lies no farther
+/// out than a vertex of its edge or triangle plus the way to it. A bone or muscle deep
+/// inside gives none, and a long muscle face only the points where it nears the skin,
+/// at a fraction of the cost.
 pub fn surface_points_near(
     side: &SurfaceSide,
     part: &crate::geometry::TriMesh,
@@ -84,7 +86,18 @@ pub fn surface_points_near(
         .filter(|&t| crate::geometry::cover::near_enough(part, t, &depth, margin))
         .map(|t| part.triangles[t])
         .collect();
-    surface_points(&crate::geometry::TriMesh::new(part.positions.clone(), near))
+    let reach_out = |p: DVec3, corners: [u32; 3]| {
+        corners
+            .iter()
+            .map(|&v| depth[v as usize] + p.distance(part.positions[v as usize]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    crate::geometry::TriMesh::new(part.positions.clone(), near)
+        .between_samples(SURFACE_POINT_SPACING_M)
+        .into_iter()
+        .filter(|(p, corners)| reach_out(*p, *corners) + margin > 0.0)
+        .map(|(p, _)| p)
+        .collect()
 }
 
 /// A component vertex this far outside the skin shows through it, millimetres.
@@ -140,14 +153,15 @@ pub fn outside_of(
     let found: Vec<Vec<f64>> = parts
         .par_iter()
         .map(|(_, mesh)| {
-            let reach = if mesh.triangles.is_empty() {
-                DIP_REACH_M
-            } else {
-                SEARCH_M
-            };
+            // A vertex with no skin within the dips' reach is deep inside or far out;
+            // the far search is only for one the rays find outside.
+            let far = !mesh.triangles.is_empty();
             mesh.positions
                 .iter()
-                .filter_map(|p| side.signed(*p, reach))
+                .filter_map(|p| match side.signed(*p, DIP_REACH_M) {
+                    None if far && side.outside(*p) => side.signed(*p, SEARCH_M),
+                    s => s,
+                })
                 .map(|s| s.max(0.0) * 1e3)
                 .collect()
         })
