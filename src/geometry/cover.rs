@@ -166,6 +166,9 @@ pub fn tuck(
     // How far a point must move toward `centre` to lie `margin` under the surface, and
     // where the closest point's normal would take it instead when it is just inside.
     let short = |p: DVec3| -> Option<(f64, DVec3)> {
+        if !side.may_reach(p, margin) {
+            return None;
+        }
         let near = side.closest_unsigned(p, reach)?;
         let to = centre - p;
         let dir = to.normalize_or_zero();
@@ -282,6 +285,9 @@ pub fn draw_in(
     let bulk = part.positions.iter().copied().sum::<DVec3>() / part.positions.len() as f64;
     // How far under the surface a point lacks, and the way in at its closest point.
     let lacks = |p: DVec3| -> Option<(f64, DVec3)> {
+        if !side.may_reach(p, margin) {
+            return None;
+        }
         let near = side.nearest(p, reach)?;
         let need = near.distance + margin;
         (need > 0.0).then(|| (need, -side.normal_at(&near)))

@@ -110,6 +110,14 @@ impl SurfaceSide {
         Some((c.distance, near, (p - c.point).dot(normal) > 0.0))
     }
 
+    /// Whether `p` can lie outside the surface or less than `margin` inside it: false
+    /// only where the rays find it inside with no surface within `margin`, the cheap
+    /// answer for the many points of a part well inside (a short search and one ray, where
+    /// the closest point within a long reach searches everything around it).
+    pub fn may_reach(&self, p: DVec3, margin: f64) -> bool {
+        self.bvh.closest_point(p, margin).is_some() || self.outside_by_rays(p)
+    }
+
     /// The closest point on the surface to `p` within `reach`, its distance left unsigned
     /// (no ray is cast: [`SurfaceSide::outside`] tells the side where that matters).
     pub fn closest_unsigned(&self, p: DVec3, reach: f64) -> Option<Nearest> {
@@ -208,6 +216,28 @@ pub fn barycentric(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
 mod tests {
     use super::*;
     use crate::geometry::shapes;
+
+    #[test]
+    fn only_a_point_deep_inside_cannot_reach_the_surface() {
+        let s = SurfaceSide::new(&shapes::ellipsoid_oriented(
+            DVec3::ZERO,
+            glam::DMat3::IDENTITY,
+            DVec3::splat(1.0),
+            48,
+            24,
+        ));
+        // Far outside (no surface within the margin, the rays say outside), just inside,
+        // and deep inside; each as the long search would say it.
+        for (p, reaches) in [
+            (DVec3::new(0.0, 0.0, 3.0), true),
+            (DVec3::new(0.0, 0.0, 0.9995), true),
+            (DVec3::new(0.0, 0.5, 0.0), false),
+        ] {
+            assert_eq!(s.may_reach(p, 0.01), reaches, "{p}");
+            let long = s.signed(p, 5.0).expect("within 5");
+            assert_eq!(long > -0.01, reaches, "{p}: {long}");
+        }
+    }
 
     #[test]
     fn points_in_and_out_of_a_sphere_get_their_signed_distance() {

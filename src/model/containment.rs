@@ -153,14 +153,16 @@ pub fn outside_of(
     let found: Vec<Vec<f64>> = parts
         .par_iter()
         .map(|(_, mesh)| {
-            // A vertex with no skin within the dips' reach is deep inside or far out;
-            // the far search is only for one the rays find outside.
+            // Only a point the rays find outside can be (a search around each point
+            // inside costs more than its ray); one with no skin within the dips' reach
+            // is searched for farther.
             let far = !mesh.triangles.is_empty();
             mesh.positions
                 .iter()
-                .filter_map(|p| match side.signed(*p, DIP_REACH_M) {
-                    None if far && side.outside(*p) => side.signed(*p, SEARCH_M),
-                    s => s,
+                .filter(|p| side.outside(**p))
+                .filter_map(|p| {
+                    side.signed(*p, DIP_REACH_M)
+                        .or_else(|| far.then(|| side.signed(*p, SEARCH_M)).flatten())
                 })
                 .map(|s| s.max(0.0) * 1e3)
                 .collect()
@@ -489,8 +491,10 @@ pub fn skin_close_to(
     if all.triangles.is_empty() {
         return Vec::new();
     }
+    use rayon::prelude::*;
     let bvh = crate::geometry::Bvh::new(&all);
     (0..skin.len() as u32)
+        .into_par_iter()
         .filter(|&v| bvh.closest_point(skin[v as usize], reach).is_some())
         .collect()
 }
