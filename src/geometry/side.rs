@@ -217,15 +217,19 @@ mod tests {
     use super::*;
     use crate::geometry::shapes;
 
-    #[test]
-    fn only_a_point_deep_inside_cannot_reach_the_surface() {
-        let s = SurfaceSide::new(&shapes::ellipsoid_oriented(
+    fn unit_sphere() -> SurfaceSide {
+        SurfaceSide::new(&shapes::ellipsoid_oriented(
             DVec3::ZERO,
             glam::DMat3::IDENTITY,
             DVec3::splat(1.0),
             48,
             24,
-        ));
+        ))
+    }
+
+    #[test]
+    fn only_a_point_deep_inside_cannot_reach_the_surface() {
+        let s = unit_sphere();
         // Far outside (no surface within the margin, the rays say outside), just inside,
         // and deep inside; each as the long search would say it.
         for (p, reaches) in [
@@ -241,13 +245,7 @@ mod tests {
 
     #[test]
     fn points_in_and_out_of_a_sphere_get_their_signed_distance() {
-        let s = SurfaceSide::new(&shapes::ellipsoid_oriented(
-            DVec3::ZERO,
-            glam::DMat3::IDENTITY,
-            DVec3::splat(1.0),
-            48,
-            24,
-        ));
+        let s = unit_sphere();
         let out = s.signed(DVec3::new(0.0, 0.0, 1.2), 1.0).expect("near");
         let inside = s.signed(DVec3::new(0.0, 0.5, 0.0), 1.0).expect("near");
         assert!((out - 0.2).abs() < 0.01, "{out}");
