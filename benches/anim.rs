@@ -2,7 +2,9 @@
 //! from the precomputed weight rows (target: under 16 ms median on two cores, real time
 //! at 60 fps), the same frame by solving and evaluating every zone interpolant anew (what
 //! the weights replace), and building the weights once per model. The weights' memory
-//! (target: under 500 MB) is printed before the runs. Run: `cargo bench --bench anim`.
+//! (target: under 500 MB) is printed before the runs. And the skin's spatial queries that
+//! each walk frame asks tens of thousands of times (docs/benchmarks.md, "The walk's
+//! spatial queries"). Run: `cargo bench --bench anim`.
 
 use canter::anim::SkinWeights;
 use canter::anim::walk::Walk;
@@ -72,5 +74,31 @@ fn anim(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, anim);
+/// The skin's side queries at rest: building them, a point's side by ray crossings for
+/// every tissue vertex, and the whole measure of the components against the skin.
+fn skin_side(c: &mut Criterion) {
+    use canter::geometry::side::SurfaceSide;
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/canonical/horse.glb"))
+        .expect("artifact");
+    let model = canter::glb::read(&bytes).expect("load");
+    let side = SurfaceSide::new(&model.skin.mesh);
+    let tissue: Vec<DVec3> = model
+        .tissue_meshes_world()
+        .into_iter()
+        .flat_map(|m| m.positions)
+        .collect();
+    println!("{} tissue vertices", tissue.len());
+    let mut g = c.benchmark_group("skin_side");
+    g.sample_size(10);
+    g.bench_function("build", |b| b.iter(|| SurfaceSide::new(&model.skin.mesh)));
+    g.bench_function("outside_every_tissue_vertex", |b| {
+        b.iter(|| tissue.iter().filter(|p| side.outside(**p)).count())
+    });
+    g.bench_function("components_outside", |b| {
+        b.iter(|| canter::model::containment::components_outside(&model))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, anim, skin_side);
 criterion_main!(benches);

@@ -151,35 +151,17 @@ fn blender_imports_an_animated_walk_with_its_skin_markers_and_action_length() {
     let Some(python) = python_or_skip() else {
         return;
     };
-    let tmp = tempdir();
-    let d = tmp.path();
-    let morphed = morphed_pony(d, 7);
-    let model = read_model(&morphed);
-
+    // `canter animate`'s defaults: 2 strides at 30 fps.
+    let walked = walked_pony();
+    let (walk, summary) = (&walked.walk, &walked.summary);
+    let model = read_model(&walked.morphed);
     let (cycles, fps) = (2.0, 30.0);
-    let walk = d.join("walk.glb");
-    let o = canter(
-        d,
-        &[
-            "animate",
-            morphed.to_str().expect("utf8"),
-            "--gait",
-            "walk",
-            "--cycles",
-            "2",
-            "--fps",
-            "30",
-            "--out",
-            walk.to_str().expect("utf8"),
-            "--json",
-        ],
-    );
-    assert!(o.status.success(), "canter animate: {}", stderr(&o));
-    let summary: Value = serde_json::from_slice(&o.stdout).expect("animate --json");
+    assert_eq!(summary["cycles"].as_f64(), Some(cycles), "{summary}");
+    assert_eq!(summary["fps"].as_f64(), Some(fps), "{summary}");
     let frames = summary["frames"].as_f64().expect("frames");
     let stride_s = summary["stride_s"].as_f64().expect("stride_s");
 
-    let report = import(&python, &walk, Some(fps));
+    let report = import(&python, walk, Some(fps));
     let skin = skin_mesh(&report);
     assert_eq!(
         skin["polygons"].as_u64(),

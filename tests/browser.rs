@@ -266,21 +266,11 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     let Some(browser) = chromium() else { return };
     let tmp = tempdir();
     let d = tmp.path();
-    let morphed = morphed_pony(d, 2);
-    let o = canter(
-        d,
-        &[
-            "animate",
-            morphed.to_str().expect("utf8"),
-            "--out",
-            "walk.glb",
-            "--json",
-        ],
-    );
-    assert!(o.status.success(), "animate: {}", stderr(&o));
-    let summary: Value = serde_json::from_str(&stdout(&o)).expect("animate --json");
+    let walked = walked_pony();
+    let (morphed, summary) = (&walked.morphed, &walked.summary);
+    std::fs::copy(&walked.walk, d.join("walk.glb")).expect("copy");
     std::fs::copy(root().join("canonical/horse.glb"), d.join("horse.glb")).expect("copy");
-    std::fs::copy(&morphed, d.join("morphed.glb")).expect("copy");
+    std::fs::copy(morphed, d.join("morphed.glb")).expect("copy");
     let port = serve(d);
     let profile = d.join("chromium-profile");
 
@@ -296,7 +286,7 @@ fn three_js_loads_the_canonical_a_morph_and_a_walk_and_plays_the_walk() {
     check_file(&canonical_report, canonical(), "horse.glb", 0);
     assert_eq!(canonical_report["animations"], serde_json::json!([]));
 
-    let model = canter::glb::read(&std::fs::read(&morphed).expect("morphed")).expect("model");
+    let model = canter::glb::read(&std::fs::read(morphed).expect("morphed")).expect("model");
     let morph_report = view(&browser, port, &profile, "morphed.glb");
     // The morph's components settle inside its skin, bones' faces included: nothing shows
     // (its ribs did, up to 17 pixels, where their flat faces spanned the skin's groove).

@@ -51,6 +51,45 @@ pub fn morphed_pony(dir: &Path, seed: u32) -> PathBuf {
     dir.join("m/morphed.glb")
 }
 
+/// A morphed pony walked by `canter animate` with its defaults, made once for the whole
+/// test binary: the viewers' tests (Blender, three.js) only read it, and a walk costs
+/// half a minute.
+pub struct WalkedPony {
+    /// The morphed model.
+    pub morphed: PathBuf,
+    /// Its walk, `animate --json`'s defaults (2 strides at 30 fps).
+    pub walk: PathBuf,
+    /// What `animate --json` printed.
+    pub summary: serde_json::Value,
+}
+
+/// The shared [`WalkedPony`] (seed 2), in the integration tests' own scratch folder.
+pub fn walked_pony() -> &'static WalkedPony {
+    static W: std::sync::OnceLock<WalkedPony> = std::sync::OnceLock::new();
+    W.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("walked-pony");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        let morphed = morphed_pony(&dir, 2);
+        let o = canter(
+            &dir,
+            &[
+                "animate",
+                morphed.to_str().expect("utf8"),
+                "--out",
+                "walk.glb",
+                "--json",
+            ],
+        );
+        assert!(o.status.success(), "animate: {}", stderr(&o));
+        WalkedPony {
+            morphed,
+            walk: dir.join("walk.glb"),
+            summary: serde_json::from_str(&stdout(&o)).expect("animate --json"),
+        }
+    })
+}
+
 /// Copies the horse spec into `dir/spec` and returns that path.
 pub fn copy_spec(dir: &Path) -> PathBuf {
     let to = dir.join("spec");
