@@ -63,7 +63,7 @@ impl Bvh {
         let centroids: Vec<DVec3> = tris.iter().map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
         let mut nodes = Vec::new();
         if !tris.is_empty() {
-            build(&tris, &centroids, &mut order, 0, tris.len(), &mut nodes);
+            build(&tris, &centroids, &mut order, 0, &mut nodes);
         }
         let planes = tris.iter().map(plane).collect();
         Self {
@@ -248,16 +248,22 @@ impl Stack {
     }
 }
 
+/// Subtrees over at least this many triangles build their halves in parallel.
+const PARALLEL_BUILD: usize = 8192;
+
+/// Builds the subtree over `order` (the triangles `base..base + order.len()` of the final
+/// order) into `nodes`, numbered depth first from `nodes.len()` (a node, its left subtree,
+/// then its right), and returns its root. Large halves are built on their own and
+/// appended renumbered: the same tree as one pass would build.
 fn build(
     tris: &[[DVec3; 3]],
     centroids: &[DVec3],
     order: &mut [u32],
-    start: usize,
-    end: usize,
+    base: usize,
     nodes: &mut Vec<Node>,
 ) -> u32 {
     let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for &i in &order[start..end] {
+    for &i in order.iter() {
         for p in &tris[i as usize] {
             lo = lo.min(*p);
             hi = hi.max(*p);
@@ -267,13 +273,13 @@ fn build(
     nodes.push(Node {
         lo,
         hi,
-        start: start as u32,
+        start: base as u32,
         count: 0,
         left: 0,
         right: 0,
     });
-    if end - start <= LEAF {
-        nodes[me as usize].count = (end - start) as u32;
+    if order.len() <= LEAF {
+        nodes[me as usize].count = order.len() as u32;
         return me;
     }
     let ext = hi - lo;
@@ -284,17 +290,49 @@ fn build(
     } else {
         2
     };
-    let mid = (start + end) / 2;
-    order[start..end].select_nth_unstable_by(mid - start, |a, b| {
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |a, b| {
         centroids[*a as usize][axis]
             .total_cmp(&centroids[*b as usize][axis])
             .then(a.cmp(b))
     });
-    let left = build(tris, centroids, order, start, mid, nodes);
-    let right = build(tris, centroids, order, mid, end, nodes);
+    let parallel = order.len() >= PARALLEL_BUILD;
+    let (l, r) = order.split_at_mut(mid);
+    let (left, right) = if parallel {
+        let (ln, rn) = rayon::join(
+            || {
+                let mut v = Vec::new();
+                build(tris, centroids, l, base, &mut v);
+                v
+            },
+            || {
+                let mut v = Vec::new();
+                build(tris, centroids, r, base + mid, &mut v);
+                v
+            },
+        );
+        (append(nodes, ln), append(nodes, rn))
+    } else {
+        let left = build(tris, centroids, l, base, nodes);
+        (left, build(tris, centroids, r, base + mid, nodes))
+    };
     nodes[me as usize].left = left;
     nodes[me as usize].right = right;
     me
+}
+
+/// Appends a subtree numbered from 0 to `nodes`, renumbering its inner nodes' children;
+/// returns its root's new number.
+fn append(nodes: &mut Vec<Node>, subtree: Vec<Node>) -> u32 {
+    let offset = nodes.len() as u32;
+    nodes.extend(subtree.into_iter().map(|mut n| {
+        if n.count == 0 {
+            n.left += offset;
+            n.right += offset;
+        }
+        n
+    }));
+    offset
 }
 
 fn slab(lo: DVec3, hi: DVec3, o: DVec3, inv: DVec3, max_t: f64) -> bool {
@@ -390,6 +428,54 @@ mod tests {
                 .is_none()
         );
         assert!(b.cast_ray(DVec3::ZERO, DVec3::X, 0.0, 0.5).is_none());
+    }
+
+    #[test]
+    fn a_tree_built_in_parallel_is_numbered_depth_first_and_finds_the_closest_points() {
+        let m = shapes::ellipsoid(DVec3::ZERO, DVec3::new(1.0, 0.5, 0.7), 192, 96);
+        assert!(
+            m.triangles.len() > 2 * PARALLEL_BUILD,
+            "{}",
+            m.triangles.len()
+        );
+        let b = Bvh::new(&m);
+        // Depth first: an inner node's left child follows it; its right child follows
+        // the left's whole subtree, so every node is numbered once.
+        let mut seen = vec![false; b.nodes.len()];
+        for (i, n) in b.nodes.iter().enumerate() {
+            if n.count == 0 {
+                assert_eq!(n.left as usize, i + 1);
+                assert!(n.right as usize > i + 1 && (n.right as usize) < b.nodes.len());
+                for c in [n.left, n.right] {
+                    assert!(!seen[c as usize], "node {c} is a child twice");
+                    seen[c as usize] = true;
+                }
+            }
+        }
+        assert_eq!(
+            seen.iter().filter(|s| !**s).count(),
+            1,
+            "only the root is no child"
+        );
+        let mut leaves: Vec<u32> = b
+            .nodes
+            .iter()
+            .filter(|n| n.count > 0)
+            .flat_map(|n| b.order[n.start as usize..(n.start + n.count) as usize].to_vec())
+            .collect();
+        leaves.sort_unstable();
+        assert_eq!(leaves, (0..m.triangles.len() as u32).collect::<Vec<_>>());
+        for p in [
+            DVec3::new(0.3, 0.9, -0.2),
+            DVec3::new(-0.1, 0.05, 0.2),
+            DVec3::X * 2.0,
+        ] {
+            let brute = (0..m.triangles.len())
+                .map(|t| (closest_on_triangle(p, &m.corners(t)) - p).length())
+                .fold(f64::INFINITY, f64::min);
+            let got = b.closest_point(p, 100.0).expect("some");
+            assert!((got.distance - brute).abs() < 1e-12, "{p}");
+        }
     }
 
     proptest! {
