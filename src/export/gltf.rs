@@ -268,17 +268,9 @@ pub fn walk(
     let mut outside = OutsideFrame::default();
     let mut inside = OutsideFrame::default();
     let neighbours = model.skin.mesh.vertex_neighbours();
-    let rigid_names: Vec<String> = model
-        .bones
-        .iter()
-        .map(|b| format!("bone {}", b.name))
-        .chain(model.tissues.iter().map(|t| format!("tissue {}", t.name)))
-        .collect();
-    let muscle_names: Vec<String> = model
-        .muscles
-        .iter()
-        .map(|m| format!("muscle {}", m.name))
-        .collect();
+    let names = crate::model::containment::ComponentNames::of(model);
+    // The frame's components in the order they are listed: bones, tissue, muscles.
+    let (bones_end, tissues_end) = (model.bones.len(), model.bones.len() + model.tissues.len());
     for (k, f) in frames.iter().enumerate() {
         let world = f.pose.world(model);
         let lift = DAffine3::from_translation(-travel(k));
@@ -401,10 +393,10 @@ pub fn walk(
                 bones.into_iter().chain(tissues).chain(muscles).collect();
             // The bones' and muscles' surfaces between their vertices too, under their
             // names.
-            let firm_names = rigid_names[..model.bones.len()].iter().chain(&muscle_names);
-            let parts: Vec<(&str, &crate::geometry::TriMesh)> = rigid_names
-                .iter()
-                .chain(&muscle_names)
+            let firm_names = names.bones.iter().chain(&names.muscles);
+            let parts: Vec<(&str, &crate::geometry::TriMesh)> = (names.bones.iter())
+                .chain(&names.tissues)
+                .chain(&names.muscles)
                 .zip(&components)
                 .chain(firm_names.zip(&between))
                 .map(|(n, m)| (n.as_str(), m))
@@ -424,13 +416,13 @@ pub fn walk(
             let shift = travel(k);
             clip.skin.push(skin.iter().map(|p| *p - shift).collect());
             clip.tissues.push(
-                components[model.bones.len()..rigid_names.len()]
+                components[bones_end..tissues_end]
                     .iter()
                     .map(|m| m.positions.iter().map(|p| *p - shift).collect())
                     .collect(),
             );
             clip.muscles.push(
-                components[rigid_names.len()..]
+                components[tissues_end..]
                     .iter()
                     .map(|m| m.positions.iter().map(|p| *p - shift).collect())
                     .collect(),

@@ -106,6 +106,37 @@ pub const LIMIT_MM: f64 = 5.0;
 /// Deeper inside than this a vertex is not looked at closely: no skin within it.
 const SEARCH_M: f64 = 0.3;
 
+/// The names the measures give a model's components (`bone …`, `muscle …`, `tissue …`),
+/// each layer in the model's order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ComponentNames {
+    /// `bone <name>` of each bone.
+    pub bones: Vec<String>,
+    /// `muscle <name>` of each muscle.
+    pub muscles: Vec<String>,
+    /// `tissue <name>` of each tissue.
+    pub tissues: Vec<String>,
+}
+
+impl ComponentNames {
+    /// The names of `model`'s components.
+    pub fn of(model: &Canonical) -> Self {
+        ComponentNames {
+            bones: model
+                .bones
+                .iter()
+                .map(|b| format!("bone {}", b.name))
+                .collect(),
+            muscles: (model.muscles.iter())
+                .map(|m| format!("muscle {}", m.name))
+                .collect(),
+            tissues: (model.tissues.iter())
+                .map(|t| format!("tissue {}", t.name))
+                .collect(),
+        }
+    }
+}
+
 /// The components of `model` (in the pose its segments stand in) against its skin.
 pub fn components_outside(model: &Canonical) -> ComponentsOutside {
     if model.skin.mesh.triangles.is_empty() {
@@ -115,26 +146,15 @@ pub fn components_outside(model: &Canonical) -> ComponentsOutside {
     let mut parts: Vec<(String, crate::geometry::TriMesh)> = Vec::new();
     // Each firm part's surface between its vertices too, where near the skin, under its
     // name ([`surface_points_near`]).
-    let firm = model
-        .bones
-        .iter()
-        .map(|b| format!("bone {}", b.name))
-        .zip(model.bone_meshes_world())
-        .chain(
-            model
-                .muscles
-                .iter()
-                .map(|m| format!("muscle {}", m.name))
-                .zip(model.muscle_meshes_world()),
-        );
+    let names = ComponentNames::of(model);
+    let firm = (names.bones.into_iter().zip(model.bone_meshes_world()))
+        .chain(names.muscles.into_iter().zip(model.muscle_meshes_world()));
     for (name, m) in firm {
         let near = surface_points_near(&side, &m, CoverOptions::default().margin);
         parts.push((name.clone(), m));
         parts.push((name, crate::geometry::TriMesh::new(near, Vec::new())));
     }
-    for (t, m) in model.tissues.iter().zip(model.tissue_meshes_world()) {
-        parts.push((format!("tissue {}", t.name), m));
-    }
+    parts.extend(names.tissues.into_iter().zip(model.tissue_meshes_world()));
     let named: Vec<(&str, &crate::geometry::TriMesh)> =
         parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
     outside_of(&side, &named)
