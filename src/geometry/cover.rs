@@ -296,7 +296,8 @@ pub fn draw_in(
     let mut last = vec![DVec3::ZERO; part.positions.len()];
     // After the first round only triangles with a corner that just moved can lack.
     let mut stirred = vec![true; part.positions.len()];
-    // How deep each corner lies (`near_enough`); a round changes it only where it moved.
+    // How deep each corner lies (`TriMesh::can_reach`); a round changes it only where it
+    // moved.
     let depth_of = |p: DVec3| side.signed(p, reach).unwrap_or(-reach);
     let mut depth: Vec<f64> = part.positions.par_iter().map(|p| depth_of(*p)).collect();
     for round in 0..DRAW_ROUNDS {
@@ -313,7 +314,7 @@ pub fn draw_in(
         let need: Vec<([u32; 3], f64, DVec3)> = (0..part.triangles.len())
             .into_par_iter()
             .filter(|&t| part.triangles[t].iter().any(|&v| stirred[v as usize]))
-            .filter(|&t| near_enough(part, t, &depth, margin))
+            .filter(|&t| part.can_reach(t, &depth, margin))
             .filter_map(|t| {
                 part.triangle_points(t, spacing)
                     .into_iter()
@@ -359,18 +360,6 @@ pub fn draw_in(
         }
     }
     moved.iter().filter(|m| **m).count()
-}
-
-/// Whether any point of `part`'s triangle `t` can lie outside the surface or less than
-/// `margin` inside it, its corners lying `depth` (signed, positive outside) from it: a
-/// signed distance changes no faster than the point moves, so a point of the triangle
-/// lies no farther out than any corner's depth plus the triangle's longest edge.
-pub fn near_enough(part: &TriMesh, t: usize, depth: &[f64], margin: f64) -> bool {
-    let deepest = part.triangles[t]
-        .iter()
-        .map(|&v| depth.get(v as usize).copied().unwrap_or(f64::NEG_INFINITY))
-        .fold(f64::INFINITY, f64::min);
-    deepest + part.longest_edge(t) + margin > 0.0
 }
 
 /// Rounds of averaging that turn the vertex normals of a pushed region into the

@@ -238,6 +238,18 @@ impl TriMesh {
         points
     }
 
+    /// Whether any point of triangle `t` can lie outside a surface or less than `margin`
+    /// inside it, its corners lying `depth` (signed, positive outside, by vertex) from it:
+    /// a signed distance changes no faster than the point moves, so a point of the
+    /// triangle lies no farther out than any corner's depth plus the longest edge.
+    pub fn can_reach(&self, t: usize, depth: &[f64], margin: f64) -> bool {
+        let deepest = self.triangles[t]
+            .iter()
+            .map(|&v| depth.get(v as usize).copied().unwrap_or(f64::NEG_INFINITY))
+            .fold(f64::INFINITY, f64::min);
+        deepest + self.longest_edge(t) + margin > 0.0
+    }
+
     /// The length of triangle `t`'s longest edge.
     pub fn longest_edge(&self, t: usize) -> f64 {
         let [a, b, c] = self.corners(t);

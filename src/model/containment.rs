@@ -83,7 +83,7 @@ pub fn surface_points_near(
         .map(|p| side.signed(*p, DIP_REACH_M).unwrap_or(-DIP_REACH_M))
         .collect();
     let near: Vec<[u32; 3]> = (0..part.triangles.len())
-        .filter(|&t| crate::geometry::cover::near_enough(part, t, &depth, margin))
+        .filter(|&t| part.can_reach(t, &depth, margin))
         .map(|t| part.triangles[t])
         .collect();
     let reach_out = |p: DVec3, corners: [u32; 3]| {
