@@ -54,23 +54,16 @@ impl ComponentsOutside {
 pub const SURFACE_POINT_SPACING_M: f64 = 0.01;
 
 /// Points along `part`'s long edges and inside its large triangles, at most
-/// [`SURFACE_POINT_SPACING_M`] apart: a rib's long thin triangles cross the skin with
-/// every vertex under it, and its flat outer faces span the skin's groove behind the
-/// elbow (three.js showed the demo pony's 6th to 9th ribs 2-6 mm through its rest skin
-/// with every rib vertex and edge 1 mm under it); a muscle's octagonal faces, a slice
-/// apart, do the same where the skin is concave over it.
-pub fn surface_points(part: &crate::geometry::TriMesh) -> Vec<DVec3> {
-    let mut p = part.edge_points(SURFACE_POINT_SPACING_M);
-    p.extend(part.face_points(SURFACE_POINT_SPACING_M));
-    p
-}
-
-/// [`surface_points`] of `part` that can come out of the skin `side` is built on or
-/// within `margin` of it, its vertices' depths looked for within [`DIP_REACH_M`]: a
-/// signed distance changes no faster than the point moves, so a point lies no farther
-/// out than a vertex of its edge or triangle plus the way to it. A bone or muscle deep
+/// [`SURFACE_POINT_SPACING_M`] apart (`TriMesh::between_samples`), that can come out of
+/// the skin `side` is built on or within `margin` of it, its vertices' depths looked for
+/// within [`DIP_REACH_M`]: a signed distance changes no faster than the point moves, so
+/// a point lies no farther out than a vertex of its edge or triangle plus the way to it. A bone or muscle deep
 /// inside gives none, and a long muscle face only the points where it nears the skin,
-/// at a fraction of the cost.
+/// at a fraction of the cost. A rib's long thin triangles cross the skin with every
+/// vertex under it, and its flat outer faces span the skin's groove behind the elbow
+/// (three.js showed the demo pony's 6th to 9th ribs 2-6 mm through its rest skin with
+/// every rib vertex and edge 1 mm under it); a muscle's octagonal faces, a slice apart,
+/// do the same where the skin is concave over it.
 pub fn surface_points_near(
     side: &SurfaceSide,
     part: &crate::geometry::TriMesh,
@@ -168,7 +161,7 @@ pub fn outside_of(
 ) -> ComponentsOutside {
     use rayon::prelude::*;
     let mut out = Reaches::new(parts);
-    // A part of points alone (a surface between its vertices, [`surface_points`]) is
+    // A part of points alone (a surface between its vertices, [`surface_points_near`]) is
     // looked at near the skin only: its vertices tell where it reaches farther out.
     let found: Vec<Vec<f64>> = parts
         .par_iter()
