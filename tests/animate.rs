@@ -246,8 +246,10 @@ fn the_file_plays_the_walk_canter_computed() {
     );
 }
 
-/// What a viewer shows of the walk with every layer on is the skin: no bone, muscle or tissue vertex more than 5 mm outside the posed skin in any
-/// frame of the canonical's walk or of a morph of each preset, at its own proportions. The
+/// What a viewer shows of the walk with every layer on is the skin: no bone, muscle or
+/// tissue vertex, nor a point of their faces near the skin, more than 5 mm outside the
+/// posed skin in any frame of the canonical's walk, of a morph of each preset at its own
+/// proportions, or of a horse measured in another posture (`synth --pose random`). The
 /// skin is pushed out over what reaches it (`geometry::cover`); before, the canonical's
 /// walk reached 36.4 mm (the belly tissue) and the demo pony's 35.4 mm (the barrel).
 #[test]
@@ -266,6 +268,18 @@ fn nothing_pokes_through_the_skin_in_any_frame_of_any_walk() {
         assert!(o.status.success(), "morph {preset}: {}", stderr(&o));
         models.push((preset.to_string(), dir.join("m/morphed.glb")));
     }
+    // A horse that did not stand like the canonical when it was measured (head turned,
+    // a leg rested), morphed from its markers: its rest state walks.
+    let dir = tmp.path().join("posed");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let o = canter(
+        &dir,
+        &["synth", "--pose", "random", "--seed", "11", "--out", "t"],
+    );
+    assert!(o.status.success(), "synth posed: {}", stderr(&o));
+    let o = canter(&dir, &["morph", "--markers", "t/markers.csv", "--out", "m"]);
+    assert!(o.status.success(), "morph posed: {}", stderr(&o));
+    models.push(("posed".to_string(), dir.join("m/morphed.glb")));
     let mut worst = Vec::new();
     for (name, model) in &models {
         let o = canter(

@@ -191,11 +191,8 @@ impl Animation {
 /// inner thigh sweeps through the belly tissue a push along its normal only tears it.
 const DIP_PUSH_M: f64 = 0.01;
 
-/// How far under the skin soft tissue is drawn where the skin comes into it, metres.
-const TUCK_M: f64 = 0.001;
-
-/// Tissue vertices farther than this from the skin are not looked at, metres.
-const TUCK_REACH_M: f64 = 0.1;
+/// How far under the skin soft tissue gives way where the skin comes into it, metres.
+const TISSUE_UNDER_M: f64 = 0.001;
 
 /// Skin vertices this near a component in a frame keep their exact place in the file,
 /// metres: the file's leave-out tolerance and then some.
@@ -300,7 +297,6 @@ pub fn walk(
             // Every firm component as posed (bones, the muscles reshaped for the pose). Not
             // only those near the skin at rest: every vertex is looked at.
             let bones = model.bone_meshes_at(&world);
-            let mut tissues = model.soft_tissue_meshes_at(&world);
             let options = CoverOptions::default();
             let envelope = crate::geometry::side::SurfaceSide::new(&crate::geometry::TriMesh::new(
                 skin.clone(),
@@ -383,22 +379,43 @@ pub fn walk(
             // The soft tissue gives way to the skin as it is written: where the stifle
             // swings forward the skin over it follows the patella 6-7 cm into the belly's
             // mass, and no push of the skin along its normal gets it out without tearing.
-            for (t, tissue) in tissues.iter_mut().zip(&model.tissues) {
-                let centre = world
-                    .get(tissue.segment)
-                    .map_or(tissue.center, |w| w.transform_point3(tissue.center));
-                crate::geometry::cover::tuck(&written, t, centre, TUCK_M, TUCK_REACH_M);
-            }
+            let tissues: Vec<crate::geometry::TriMesh> = model
+                .tissues
+                .par_iter()
+                .map(|t| {
+                    let w = world.get(t.segment).copied().unwrap_or(DAffine3::IDENTITY);
+                    crate::model::containment::tissue_under(
+                        &written,
+                        t,
+                        &w,
+                        TISSUE_UNDER_M,
+                        crate::model::SOFT_TISSUE_MESH,
+                    )
+                    .mesh
+                })
+                .collect();
             let components: Vec<crate::geometry::TriMesh> =
                 bones.into_iter().chain(tissues).chain(muscles).collect();
-            // The bones' and muscles' surfaces between their vertices too, under their
-            // names.
-            let firm_names = names.bones.iter().chain(&names.muscles);
+            // The tissue's surface between its vertices, as written.
+            let tissue_between: Vec<crate::geometry::TriMesh> = components[bones_end..tissues_end]
+                .par_iter()
+                .map(|m| {
+                    let near =
+                        crate::model::containment::surface_points_near(&written, m, options.margin);
+                    crate::geometry::TriMesh::new(near, Vec::new())
+                })
+                .collect();
+            // The components' surfaces between their vertices too, under their names.
+            let between_names = names
+                .bones
+                .iter()
+                .chain(&names.muscles)
+                .chain(&names.tissues);
             let parts: Vec<(&str, &crate::geometry::TriMesh)> = (names.bones.iter())
                 .chain(&names.tissues)
                 .chain(&names.muscles)
                 .zip(&components)
-                .chain(firm_names.zip(&between))
+                .chain(between_names.zip(between.iter().chain(&tissue_between)))
                 .map(|(n, m)| (n.as_str(), m))
                 .collect();
             // How far the components reach through the skin as it is written, both ways.

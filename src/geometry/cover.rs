@@ -4,8 +4,8 @@
 //! set slope, so the skin rises over the component as a real one stretched over it would
 //! instead of tenting at a point.
 //!
-//! Soft components go the other way ([`tuck`]): fat and viscera give way to the skin, so
-//! where a pose drags the skin into them they are drawn in under it.
+//! Soft components go the other way (`model::containment::tissue_under`): fat and viscera
+//! give way to the skin, so where a pose drags the skin into them they are cut under it.
 
 use super::side::SurfaceSide;
 use super::{Keyed, TriMesh};
@@ -139,120 +139,6 @@ pub fn cover_from(
     done.seeds.sort_unstable();
     done.seeds.dedup();
     done
-}
-
-/// Rounds of [`tuck`] that draw a soft part's triangles in where they still come out
-/// between their corners.
-const TUCK_ROUNDS: usize = 3;
-
-/// Draws a soft component (`part`, a closed mesh around `centre`) in under the closed
-/// surface `side` wherever it lies outside it or less than `margin` inside it, to
-/// `margin` under it; parts farther than `reach` from the surface are left alone. A
-/// point outside moves toward `centre` to where that line enters the surface, then
-/// `margin` on: the first surface met from outside is the outer envelope, even where a
-/// bend runs one sheet through another and the closest sheet is a hidden one. A point
-/// just inside moves along the normal at its closest point. Then, where a triangle still
-/// comes out between its corners (the skin creased across it), its corners are drawn in
-/// by as much. Returns how many vertices moved. What gives way here is a soft component:
-/// where the stifle swings forward into the belly's mass, the belly, not the skin over
-/// the stifle, yields.
-pub fn tuck(
-    side: &SurfaceSide,
-    part: &mut TriMesh,
-    centre: DVec3,
-    margin: f64,
-    reach: f64,
-) -> usize {
-    // How far a point must move toward `centre` to lie `margin` under the surface, and
-    // where the closest point's normal would take it instead when it is just inside.
-    let short = |p: DVec3| -> Option<(f64, DVec3)> {
-        if !side.may_reach(p, margin) {
-            return None;
-        }
-        let near = side.closest_unsigned(p, reach)?;
-        let to = centre - p;
-        let dir = to.normalize_or_zero();
-        if side.outside(p) {
-            if let Some(t) = side.first_hit(p, dir, to.length()) {
-                return Some((t + margin, p + dir * (t + margin)));
-            }
-        } else if near.distance >= margin {
-            return None;
-        }
-        let [a, b, c] = side.triangles()[near.triangle].map(|i| i as usize);
-        let n = side.normals();
-        let w = near.weights;
-        let normal = (n[a] * w.x + n[b] * w.y + n[c] * w.z).normalize_or_zero();
-        let q = side.point(&near) - normal * margin;
-        Some((q.distance(p), q))
-    };
-    let moved: Vec<Option<DVec3>> = part
-        .positions
-        .par_iter()
-        .map(|p| short(*p).map(|(_, q)| q))
-        .collect();
-    let mut touched = vec![false; part.positions.len()];
-    for ((p, m), t) in part.positions.iter_mut().zip(moved).zip(&mut touched) {
-        if let Some(m) = m {
-            *p = m;
-            *t = true;
-        }
-    }
-    // Only triangles with a corner that gave way can come out between corners: the skin
-    // came into the part there, and may be creased across it.
-    for _ in 0..TUCK_ROUNDS {
-        let deeper: Vec<(u32, f64)> = part
-            .triangles
-            .par_iter()
-            .filter(|t| t.iter().any(|&v| touched[v as usize]))
-            .flat_map_iter(|t| {
-                let [a, b, c] = t.map(|v| part.positions[v as usize]);
-                let need = [
-                    (a + b + c) / 3.0,
-                    (a + b) / 2.0,
-                    (b + c) / 2.0,
-                    (a + c) / 2.0,
-                ]
-                .into_iter()
-                .filter_map(|q| short(q).map(|(d, _)| d))
-                .fold(0.0, f64::max);
-                let corners = *t;
-                (need > 0.0)
-                    .then_some(corners.map(|v| (v, need)))
-                    .into_iter()
-                    .flatten()
-            })
-            .collect();
-        if deeper.is_empty() {
-            break;
-        }
-        let mut by = vec![0.0f64; part.positions.len()];
-        for (v, d) in deeper {
-            by[v as usize] = by[v as usize].max(d);
-        }
-        for (i, d) in by.iter().enumerate() {
-            if *d > 0.0 {
-                let p = part.positions[i];
-                let to = centre - p;
-                part.positions[i] = p + to.normalize_or_zero() * d.min(to.length());
-                touched[i] = true;
-            }
-        }
-    }
-    // A corner drawn toward the centre can leave the skin where it is concave (between
-    // the thigh and the belly): such corners are brought back under it.
-    let back: Vec<Option<DVec3>> = part
-        .positions
-        .par_iter()
-        .zip(&touched)
-        .map(|(p, t)| if *t { short(*p).map(|(_, q)| q) } else { None })
-        .collect();
-    for (p, m) in part.positions.iter_mut().zip(back) {
-        if let Some(m) = m {
-            *p = m;
-        }
-    }
-    touched.iter().filter(|t| **t).count()
 }
 
 /// Rounds of [`draw_in`]: a corner moved in along the normal at its triangle's worst point
@@ -477,36 +363,6 @@ mod tests {
             }
         }
         assert!(steepest < 0.7, "steepest fall-off {steepest}");
-    }
-
-    #[test]
-    fn a_soft_part_through_the_skin_is_drawn_in_under_it_and_one_deep_inside_stays() {
-        let skin = sphere();
-        let side = SurfaceSide::new(&skin);
-        // A coarse ellipsoid through the skin on +x, just under it on +y, well inside on z.
-        let mut soft = shapes::ellipsoid_oriented(
-            DVec3::ZERO,
-            glam::DMat3::IDENTITY,
-            DVec3::new(0.13, 0.0995, 0.05),
-            8,
-            4,
-        );
-        let before = soft.clone();
-        let moved = tuck(&side, &mut soft, DVec3::ZERO, 0.003, 0.1);
-        assert!(moved > 0 && moved < soft.positions.len(), "{moved}");
-        for (p, q) in soft.positions.iter().zip(&before.positions) {
-            let s = side.signed(*p, 0.2).expect("near");
-            assert!(s <= -0.0025, "{p} ends {s} m from the skin");
-            if side.signed(*q, 0.2).is_some_and(|d| d < -0.02) && p.x.abs() < 0.05 {
-                assert_eq!(p, q, "a vertex well inside moved");
-            }
-        }
-        // Not only the corners: the triangles between them are under the skin too.
-        for t in &soft.triangles {
-            let [a, b, c] = t.map(|v| soft.positions[v as usize]);
-            let s = side.signed((a + b + c) / 3.0, 0.2).expect("near");
-            assert!(s < 0.0, "a triangle comes {s} m out between its corners");
-        }
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! Everything here is pure: no IO, f64, metres, in whatever frame the caller names.
 
 pub mod bvh;
+pub mod carve;
 pub mod cover;
 pub mod distance;
 pub mod implicit;

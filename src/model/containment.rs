@@ -137,17 +137,17 @@ pub fn components_outside(model: &Canonical) -> ComponentsOutside {
     }
     let side = SurfaceSide::new(&model.skin.mesh);
     let mut parts: Vec<(String, crate::geometry::TriMesh)> = Vec::new();
-    // Each firm part's surface between its vertices too, where near the skin, under its
-    // name ([`surface_points_near`]).
+    // Each part's surface between its vertices too, where near the skin, under its name
+    // ([`surface_points_near`]).
     let names = ComponentNames::of(model);
-    let firm = (names.bones.into_iter().zip(model.bone_meshes_world()))
-        .chain(names.muscles.into_iter().zip(model.muscle_meshes_world()));
-    for (name, m) in firm {
+    let every = (names.bones.into_iter().zip(model.bone_meshes_world()))
+        .chain(names.muscles.into_iter().zip(model.muscle_meshes_world()))
+        .chain(names.tissues.into_iter().zip(model.tissue_meshes_world()));
+    for (name, m) in every {
         let near = surface_points_near(&side, &m, CoverOptions::default().margin);
         parts.push((name.clone(), m));
         parts.push((name, crate::geometry::TriMesh::new(near, Vec::new())));
     }
-    parts.extend(names.tissues.into_iter().zip(model.tissue_meshes_world()));
     let named: Vec<(&str, &crate::geometry::TriMesh)> =
         parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
     outside_of(&side, &named)
@@ -469,6 +469,117 @@ fn fit_tissue(side: &SurfaceSide, tissue: &mut super::Tissue, w: &glam::DAffine3
     }
 }
 
+/// Planes at most one tissue of a walk's frame is cut by ([`tissue_under`]).
+const TISSUE_PLANES: usize = 24;
+
+/// Cosine of the angle about a plane's line within which the skin points it keeps out
+/// set how far out it lies ([`crate::geometry::carve::Carving::keeping_out`]).
+const TISSUE_WINDOW: f64 = 0.9;
+
+/// No plane of [`tissue_under`] comes nearer the tissue's centre than this share of its
+/// least radius: a tissue the skin runs through near its middle is left as it is (and
+/// measured out of the skin) rather than cut to a sliver.
+const TISSUE_LEAST: f64 = 0.25;
+
+/// Rounds of [`tissue_under`]: a vertex the cut leaves out of the skin (a skin face
+/// across the tissue with its corners out of it) adds where it enters the skin.
+const TISSUE_CUT_ROUNDS: usize = 3;
+
+/// A tissue's mesh given way to the skin in one pose ([`tissue_under`]).
+#[derive(Clone, Debug)]
+pub struct TissueUnder {
+    /// The ellipsoid's mesh of `(around, rings)`, cut.
+    pub mesh: crate::geometry::TriMesh,
+    /// Planes it was cut by.
+    pub planes: usize,
+    /// Skin points it could not be cut clear of ([`TISSUE_LEAST`]).
+    pub uncovered: usize,
+}
+
+/// `tissue`, its segment at `w`, as a mesh of `(around, rings)` that gives way to the
+/// closed skin `side` in the same pose: the ellipsoid cut by planes square to the lines
+/// from its centre to the exposed skin points inside it or within `margin` of it, and
+/// each vertex drawn along the line to the centre onto the cut. The cut ellipsoid is
+/// convex, so its faces lie in it, and under the skin, with its vertices: a fat pad or the
+/// viscera flatten where the stifle swings into the flank, and no face of theirs spans
+/// the crease. Where a vertex is still out (the skin's own faces crossing it), the point
+/// where its line to the centre enters the skin is kept out too, for a few rounds.
+pub fn tissue_under(
+    side: &SurfaceSide,
+    tissue: &super::Tissue,
+    w: &glam::DAffine3,
+    margin: f64,
+    (around, rings): (usize, usize),
+) -> TissueUnder {
+    use crate::geometry::carve::Carving;
+    let mut mesh = tissue.mesh(w, around, rings);
+    let mut under = TissueUnder {
+        mesh: mesh.clone(),
+        planes: 0,
+        uncovered: 0,
+    };
+    let axes = w.matrix3 * glam::DMat3::from_quat(tissue.rotation);
+    if axes.determinant().abs() < 1e-12 {
+        return under;
+    }
+    let from_world = axes.inverse();
+    let centre = w.transform_point3(tissue.center);
+    let least = TISSUE_LEAST * tissue.radii.min_element();
+    let shape = glam::DMat3::from_diagonal(tissue.radii.recip()) * from_world;
+    // Grown by the margin, so a skin point just outside is kept the margin out too.
+    let grown = tissue.radii + DVec3::splat(margin);
+    let depth = |p: &DVec3| (from_world * (*p - centre) / grown).length();
+    let (lo, hi) = (centre - axes.abs() * grown, centre + axes.abs() * grown);
+    let mut keep_out: Vec<(f64, DVec3)> = side
+        .positions()
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.cmpge(lo).all() && p.cmple(hi).all() && depth(p) < 1.0)
+        .filter(|(v, _)| side.exposed(*v))
+        .map(|(_, p)| (depth(p), *p))
+        .collect();
+    let ellipsoid = std::mem::take(&mut mesh.positions);
+    for _ in 0..TISSUE_CUT_ROUNDS {
+        // Deepest first: their planes are set first, and the shallower ones they already
+        // keep out need none of their own.
+        keep_out.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let points: Vec<DVec3> = keep_out.iter().map(|k| k.1).collect();
+        let carving = Carving::keeping_out(
+            centre,
+            shape,
+            &points,
+            margin,
+            TISSUE_WINDOW,
+            TISSUE_PLANES,
+            least,
+        );
+        under.mesh.positions = ellipsoid.iter().map(|p| carving.pull_in(*p)).collect();
+        under.planes = carving.planes();
+        under.uncovered = carving.uncovered();
+        let entries: Vec<DVec3> = under
+            .mesh
+            .positions
+            .iter()
+            .filter(|p| side.may_reach(**p, margin))
+            .filter_map(|p| {
+                let to = centre - *p;
+                if side.outside(*p) {
+                    let t = side.first_hit(*p, to.normalize_or_zero(), to.length())?;
+                    Some(*p + to.normalize_or_zero() * t)
+                } else {
+                    let near = side.nearest(*p, SEARCH_M)?;
+                    (near.distance > -margin).then(|| side.point(&near))
+                }
+            })
+            .collect();
+        if entries.is_empty() {
+            break;
+        }
+        keep_out.extend(entries.into_iter().map(|p| (depth(&p), p)));
+    }
+    under
+}
+
 /// [`cover`] of `model`'s skin over `points`, the markers moved with their vertices.
 fn push_over(model: &mut Canonical, points: &[&[DVec3]], options: CoverOptions) -> Covered {
     let mesh = &mut model.skin.mesh;
@@ -572,6 +683,66 @@ pub fn skin_dips(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A ball of skin, 10 cm, with a crease 3 cm deep pressed in at +x.
+    fn creased_skin() -> SurfaceSide {
+        let mut skin = crate::geometry::shapes::ellipsoid_oriented(
+            DVec3::ZERO,
+            glam::DMat3::IDENTITY,
+            DVec3::splat(0.1),
+            96,
+            48,
+        );
+        for p in &mut skin.positions {
+            let angle = p.normalize().dot(DVec3::X).clamp(-1.0, 1.0).acos();
+            *p -= p.normalize() * (0.03 * (-(angle / 0.3).powi(2)).exp());
+        }
+        SurfaceSide::new(&skin)
+    }
+
+    #[test]
+    fn a_tissue_the_skin_creases_into_is_cut_under_it_between_its_vertices_too() {
+        let side = creased_skin();
+        let tissue = |name: &str, center: DVec3, radii: DVec3| super::super::Tissue {
+            name: name.into(),
+            segment: 0,
+            center,
+            rotation: glam::DQuat::from_rotation_z(0.3),
+            radii,
+        };
+        let w = glam::DAffine3::IDENTITY;
+        let margin = 0.001;
+        // Reaches 2.5 cm into the crease at +x and lies well inside elsewhere.
+        let pressed = tissue(
+            "pressed",
+            DVec3::new(0.03, 0.0, 0.0),
+            DVec3::new(0.066, 0.05, 0.055),
+        );
+        let under = tissue_under(&side, &pressed, &w, margin, (24, 12));
+        assert!(under.planes > 0 && under.uncovered == 0, "{under:?}");
+        // Every point of every face, 5 mm apart, not only the vertices, is under the skin.
+        let worst = (0..under.mesh.triangles.len())
+            .flat_map(|t| under.mesh.triangle_points(t, 0.005))
+            .filter_map(|p| side.signed(p, 0.2))
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            worst < -0.5 * margin,
+            "a face comes to {worst} m of the skin"
+        );
+        // It flattens where the skin presses and keeps its bulk.
+        let whole = pressed.mesh(&w, 24, 12);
+        let kept = under.mesh.volume() / whole.volume();
+        assert!((0.6..0.97).contains(&kept), "kept {kept} of its volume");
+        let far = whole.positions.iter().zip(&under.mesh.positions);
+        assert!(far.filter(|(p, _)| p.x < 0.0).all(|(p, q)| p == q));
+        // One clear of the skin is left as it is.
+        let clear = tissue("clear", DVec3::new(-0.02, 0.0, 0.0), DVec3::splat(0.04));
+        let left = tissue_under(&side, &clear, &w, margin, (24, 12));
+        assert_eq!(
+            (left.planes, left.mesh.positions),
+            (0, clear.mesh(&w, 24, 12).positions)
+        );
+    }
 
     #[test]
     fn a_tissue_swollen_through_the_skin_gives_way_to_it_and_the_others_stay() {
