@@ -250,6 +250,20 @@ impl TriMesh {
         deepest + self.longest_edge(t) + margin > 0.0
     }
 
+    /// How far out of a surface point `p` of an edge or triangle (its `corners`) can lie,
+    /// the corners lying `depth` (signed, by vertex) from it: the least of a corner's
+    /// depth plus the way to it. [`TriMesh::can_reach`] is the same bound for every point
+    /// of a triangle at once.
+    pub fn reach_at(&self, p: DVec3, corners: &[u32], depth: &[f64]) -> f64 {
+        corners
+            .iter()
+            .filter_map(|&v| {
+                let i = v as usize;
+                Some(depth.get(i)? + p.distance(*self.positions.get(i)?))
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The length of triangle `t`'s longest edge.
     pub fn longest_edge(&self, t: usize) -> f64 {
         let [a, b, c] = self.corners(t);
@@ -465,6 +479,20 @@ impl TriMesh {
 mod tests {
     use super::*;
     use crate::geometry::shapes;
+
+    #[test]
+    fn a_point_reaches_no_farther_out_than_a_corner_plus_the_way_to_it() {
+        let m = TriMesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]);
+        let depth = [-0.5, -0.1, -2.0];
+        let p = DVec3::new(0.5, 0.0, 0.0);
+        // The deepest corner's bound is the least: -2 + |(0.5, -1)|.
+        let least = -2.0 + 1.25f64.sqrt();
+        assert!((m.reach_at(p, &[0, 1, 2], &depth) - least).abs() < 1e-12);
+        assert!((m.reach_at(p, &[0, 1], &depth) - 0.0).abs() < 1e-12);
+        // The whole triangle's bound: the deepest corner plus the longest edge, -2 + √2.
+        assert!(m.can_reach(0, &depth, 0.6) && !m.can_reach(0, &depth, 0.58));
+        assert_eq!(m.reach_at(p, &[7], &depth), f64::INFINITY);
+    }
 
     /// Whether every point of `m`'s triangles (on a fine grid) lies within `spacing` of
     /// one of `samples`.

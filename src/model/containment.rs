@@ -79,16 +79,10 @@ pub fn surface_points_near(
         .filter(|&t| part.can_reach(t, &depth, margin))
         .map(|t| part.triangles[t])
         .collect();
-    let reach_out = |p: DVec3, corners: [u32; 3]| {
-        corners
-            .iter()
-            .map(|&v| depth[v as usize] + p.distance(part.positions[v as usize]))
-            .fold(f64::INFINITY, f64::min)
-    };
     crate::geometry::TriMesh::new(part.positions.clone(), near)
         .between_samples(SURFACE_POINT_SPACING_M)
         .into_iter()
-        .filter(|(p, corners)| reach_out(*p, *corners) + margin > 0.0)
+        .filter(|(p, corners)| part.reach_at(*p, corners, &depth) + margin > 0.0)
         .map(|(p, _)| p)
         .collect()
 }

@@ -87,8 +87,10 @@ impl Tissue {
     }
 }
 
-/// Vertices around and bands of [`Canonical::soft_tissue_meshes_at`].
-pub const SOFT_TISSUE_MESH: (usize, usize) = (48, 24);
+/// Vertices around and bands of [`Canonical::soft_tissue_meshes_at`]. The walk cuts the
+/// tissue by planes (`containment::tissue_under`), so its faces stay under the skin at any
+/// fineness; 48 × 24 made the demo pony's walk 0.76 MB larger.
+pub const SOFT_TISSUE_MESH: (usize, usize) = (32, 16);
 
 /// A skin vertex that follows an underlying component (§2 feature vertices).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -395,8 +397,9 @@ impl Canonical {
         self.tissue_meshes_with(world, (24, 12))
     }
 
-    /// Tissue ellipsoid meshes fine enough to give way to the skin (an animation's
-    /// tissue, about 3 cm between vertices on the belly) with the segments at `world`.
+    /// Tissue ellipsoid meshes fine enough to show where they give way to the skin (an
+    /// animation's tissue, about 4.5 cm between vertices around the belly) with the
+    /// segments at `world`.
     pub fn soft_tissue_meshes_at(&self, world: &[DAffine3]) -> Vec<TriMesh> {
         self.tissue_meshes_with(world, SOFT_TISSUE_MESH)
     }
