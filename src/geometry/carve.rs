@@ -23,8 +23,11 @@ impl Carving {
     /// identity for a ball). For each point not yet out, a plane parallel to the body's
     /// tangent plane where the line from the centre to the point leaves it, as far out as
     /// the points still in allow whose lines leave the body within `window` (cosine of
-    /// the angle, on the ball) of it. At most `most` planes, none nearer the centre than
-    /// `least`; points they cannot keep out are counted ([`Carving::uncovered`]).
+    /// the angle, on the ball) of it. At most `most` planes. A point that would set a plane
+    /// nearer the centre than `least` of the body's extent along its normal (a share,
+    /// 0-1) sets none and is left in: a body the point lies deep in is not cut to a sliver
+    /// for it. Points left in, or less than the margin out, are counted
+    /// ([`Carving::uncovered`]).
     pub fn keeping_out(
         centre: DVec3,
         shape: DMat3,
@@ -38,6 +41,10 @@ impl Carving {
             centre,
             ..Carving::default()
         };
+        let (window, least) = (window.min(1.0), least.clamp(1e-6, 1.0));
+        // The body is the ball's image under `shape`'s inverse: its extent along a unit
+        // normal n is |A^T n| for A that inverse.
+        let body = shape.inverse();
         let on_ball: Vec<DVec3> = points
             .iter()
             .map(|p| (shape * (*p - centre)).normalize_or_zero())
@@ -50,15 +57,24 @@ impl Carving {
             let Some(normal) = (shape.transpose() * *u).try_normalize() else {
                 continue;
             };
+            let floor = least * (body.transpose() * normal).length();
+            let room = |p: &DVec3| normal.dot(*p - centre) - margin;
+            if room(&points[i]).partial_cmp(&floor) == Some(std::cmp::Ordering::Less)
+                || room(&points[i]).is_nan()
+            {
+                continue;
+            }
+            // Points of the window that would take the plane below the floor wait for
+            // planes of their own.
             let offset = points
                 .iter()
                 .zip(&on_ball)
                 .zip(&out)
                 .filter(|((_, v), o)| !**o && v.dot(*u) >= window)
-                .map(|((p, _), _)| normal.dot(*p - centre))
-                .fold(f64::INFINITY, f64::min)
-                - margin;
-            let plane = (normal, offset.max(least));
+                .map(|((p, _), _)| room(p))
+                .filter(|r| *r >= floor)
+                .fold(f64::INFINITY, f64::min);
+            let plane = (normal, offset);
             for (p, o) in points.iter().zip(&mut out) {
                 *o = *o || plane.0.dot(*p - centre) >= plane.1 + margin * (1.0 - 1e-9);
             }
@@ -114,19 +130,27 @@ mod tests {
     }
 
     #[test]
-    fn a_plane_is_not_set_nearer_the_centre_than_allowed_and_says_what_it_left() {
+    fn a_point_deep_in_the_body_sets_no_plane_and_is_counted() {
         let c = DVec3::ZERO;
-        let carving =
-            Carving::keeping_out(c, DMat3::IDENTITY, &[DVec3::X * 0.01], 0.001, 0.9, 8, 0.1);
-        assert_eq!(carving.uncovered(), 1);
-        assert!((carving.pull_in(DVec3::X).x - 0.1).abs() < 1e-12);
+        // A long body (radius 0.3 along x): a point 2 cm along x would cut away nine
+        // tenths of that half; with a quarter of the extent as the floor it cuts nothing.
+        let shape = DMat3::from_diagonal(DVec3::new(1.0 / 0.3, 10.0, 10.0));
+        let deep = DVec3::X * 0.02;
+        let carving = Carving::keeping_out(c, shape, &[deep], 0.001, 0.9, 8, 0.25);
+        assert_eq!((carving.planes(), carving.uncovered()), (0, 1));
+        assert_eq!(carving.pull_in(DVec3::X * 0.3), DVec3::X * 0.3);
+        // One farther out than the floor is kept out, and another deep one beside it does
+        // not drag its plane down.
+        let far = DVec3::new(0.2, 0.001, 0.0);
+        let carving = Carving::keeping_out(c, shape, &[far, deep], 0.001, 0.9, 8, 0.25);
+        assert_eq!((carving.planes(), carving.uncovered()), (1, 1));
+        assert!((carving.pull_in(DVec3::X * 0.3).x - 0.199).abs() < 1e-3);
     }
 
     proptest! {
-        /// Every point of every face of a sphere's mesh pulled in lies at least the margin
-        /// short of every point asked to be kept out, along the line from the centre, and
-        /// on the body's side of each plane: convexity carries the vertices' place to
-        /// their faces, checked here on the faces themselves.
+        /// Every point asked to be kept out lies beyond a plane by the margin, each plane
+        /// lies as far out as one of them allows, and every point of every face of an
+        /// ellipsoid's mesh pulled in is on the body's side of each plane.
         #[test]
         fn faces_of_a_mesh_pulled_in_keep_out_of_the_points_too(
             pts in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0, 0.3f64..0.95), 1..12),
@@ -142,11 +166,21 @@ mod tests {
                 .iter()
                 .filter_map(|&(x, y, z, r)| DVec3::new(x, y, z).try_normalize().map(|u| c + axes * (u * radii * r)))
                 .collect();
-            // Every point's plane lies farther out than `least` + `margin`: on the ball at
-            // least 0.3 of the way out, so at least 0.3 · 0.7 · 0.05 along its normal.
+            // Every point's plane lies farther out than the floor: on the ball at least 0.3
+            // of the way out, so at least 0.3 · 0.7 · 0.05 − margin along its normal.
             let margin = 0.001;
             let carving = Carving::keeping_out(c, shape, &points, margin, window, 64, 1e-4);
                         prop_assert_eq!(carving.uncovered(), 0);
+            // Each point kept out lies beyond a plane by the margin, and each plane is as
+            // far out as a point it keeps out allows: no deeper cut than needed.
+            for q in &points {
+                let beyond = carving.planes.iter().any(|(n, off)| n.dot(*q - c) >= off + margin - 1e-9);
+                prop_assert!(beyond);
+            }
+            for (n, off) in &carving.planes {
+                let tight = points.iter().any(|q| (n.dot(*q - c) - margin - off).abs() < 1e-9);
+                prop_assert!(tight);
+            }
             let mut mesh = ellipsoid_oriented(c, axes, radii, 24, 12);
             for p in &mut mesh.positions {
                 *p = carving.pull_in(*p);
@@ -157,11 +191,6 @@ mod tests {
                     let x = a + (b - a) * u + (d - a) * v;
                     for (n, off) in &carving.planes {
                         prop_assert!(n.dot(x - c) <= off + 1e-9);
-                    }
-                    // Each point kept out has a plane it lies beyond by the margin.
-                    for q in &points {
-                        let beyond = carving.planes.iter().any(|(n, off)| n.dot(*q - c) >= off + margin - 1e-9);
-                        prop_assert!(beyond);
                     }
                 }
             }

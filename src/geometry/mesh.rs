@@ -252,8 +252,9 @@ impl TriMesh {
 
     /// How far out of a surface point `p` of an edge or triangle (its `corners`) can lie,
     /// the corners lying `depth` (signed, by vertex) from it: the least of a corner's
-    /// depth plus the way to it. [`TriMesh::can_reach`] is the same bound for every point
-    /// of a triangle at once.
+    /// depth plus the way to it (a corner with no depth is passed over).
+    /// [`TriMesh::can_reach`] bounds every point of a triangle at once, more loosely: the
+    /// deepest corner plus the longest edge.
     pub fn reach_at(&self, p: DVec3, corners: &[u32], depth: &[f64]) -> f64 {
         corners
             .iter()

@@ -471,11 +471,11 @@ const TISSUE_PLANES: usize = 24;
 const TISSUE_WINDOW: f64 = 0.9;
 
 /// No plane of [`tissue_under`] comes nearer the tissue's centre than this share of its
-/// least radius: a tissue the skin runs through near its middle is left as it is (and
-/// measured out of the skin) rather than cut to a sliver.
+/// extent along the plane's normal: a tissue the skin runs through near its middle is left
+/// as it is there (and measured out of the skin) rather than cut to a sliver.
 const TISSUE_LEAST: f64 = 0.25;
 
-/// Rounds of [`tissue_under`]: a vertex the cut leaves out of the skin (a skin face
+/// Rounds of [`tissue_under`]: a point of the cut mesh still out of the skin (a skin face
 /// across the tissue with its corners out of it) adds where it enters the skin.
 const TISSUE_CUT_ROUNDS: usize = 3;
 
@@ -486,18 +486,26 @@ pub struct TissueUnder {
     pub mesh: crate::geometry::TriMesh,
     /// Planes it was cut by.
     pub planes: usize,
-    /// Skin points it could not be cut clear of ([`TISSUE_LEAST`]).
+    /// Skin points the planes did not keep out: too deep in the tissue to cut for
+    /// ([`TISSUE_LEAST`]), or beyond the planes' number.
     pub uncovered: usize,
+    /// Points of the cut mesh (its vertices, and its faces' points near the skin
+    /// [`SURFACE_POINT_SPACING_M`] apart) still outside the skin or less than the margin
+    /// under it after the last round.
+    pub left_out: usize,
 }
 
 /// `tissue`, its segment at `w`, as a mesh of `(around, rings)` that gives way to the
-/// closed skin `side` in the same pose: the ellipsoid cut by planes square to the lines
-/// from its centre to the exposed skin points inside it or within `margin` of it, and
-/// each vertex drawn along the line to the centre onto the cut. The cut ellipsoid is
-/// convex, so its faces lie in it, and under the skin, with its vertices: a fat pad or the
-/// viscera flatten where the stifle swings into the flank, and no face of theirs spans
-/// the crease. Where a vertex is still out (the skin's own faces crossing it), the point
-/// where its line to the centre enters the skin is kept out too, for a few rounds.
+/// closed skin `side` in the same pose: the ellipsoid cut by planes parallel to its
+/// tangent planes in the directions of the exposed skin vertices inside it or within
+/// `margin` of it, `margin` short of them ([`crate::geometry::carve::Carving`]), and each
+/// vertex drawn along its line to the centre onto the cut. The cut ellipsoid is convex, so
+/// its mesh's faces lie in it with its vertices: a fat pad or the viscera flatten where
+/// the stifle swings into the flank, and no face of theirs spans the crease, as a dent
+/// that followed the skin into it would. The skin's own faces can still cross the cut
+/// between their vertices, so the cut mesh's vertices and its faces' points near the skin
+/// are measured against the skin, and where one is still out the point where its line to
+/// the centre enters the skin is kept out too, for a few rounds.
 pub fn tissue_under(
     side: &SurfaceSide,
     tissue: &super::Tissue,
@@ -511,6 +519,7 @@ pub fn tissue_under(
         mesh: mesh.clone(),
         planes: 0,
         uncovered: 0,
+        left_out: 0,
     };
     let axes = w.matrix3 * glam::DMat3::from_quat(tissue.rotation);
     if axes.determinant().abs() < 1e-12 {
@@ -518,9 +527,9 @@ pub fn tissue_under(
     }
     let from_world = axes.inverse();
     let centre = w.transform_point3(tissue.center);
-    let least = TISSUE_LEAST * tissue.radii.min_element();
     let shape = glam::DMat3::from_diagonal(tissue.radii.recip()) * from_world;
-    // Grown by the margin, so a skin point just outside is kept the margin out too.
+    // Grown by the margin, so a skin point just outside is kept out too (to within a
+    // fraction of the margin where the ellipsoid is oblique to the point).
     let grown = tissue.radii + DVec3::splat(margin);
     let depth = |p: &DVec3| (from_world * (*p - centre) / grown).length();
     let (lo, hi) = (centre - axes.abs() * grown, centre + axes.abs() * grown);
@@ -532,8 +541,24 @@ pub fn tissue_under(
         .filter(|(v, _)| side.exposed(*v))
         .map(|(_, p)| (depth(p), *p))
         .collect();
+    // Where a point of the mesh outside the skin or less than `margin` under it enters
+    // the skin: along its line to the centre (the first surface met from outside is the
+    // outer envelope), else at its closest skin point.
+    let entry = |p: DVec3| -> Option<DVec3> {
+        if !side.may_reach(p, margin) {
+            return None;
+        }
+        let to = centre - p;
+        if side.outside(p)
+            && let Some(t) = side.first_hit(p, to.normalize_or_zero(), to.length())
+        {
+            return Some(p + to.normalize_or_zero() * t);
+        }
+        let near = side.nearest(p, SEARCH_M)?;
+        (near.distance > -margin).then(|| side.point(&near))
+    };
     let ellipsoid = std::mem::take(&mut mesh.positions);
-    for _ in 0..TISSUE_CUT_ROUNDS {
+    for round in 0..TISSUE_CUT_ROUNDS {
         // Deepest first: their planes are set first, and the shallower ones they already
         // keep out need none of their own.
         keep_out.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -545,28 +570,16 @@ pub fn tissue_under(
             margin,
             TISSUE_WINDOW,
             TISSUE_PLANES,
-            least,
+            TISSUE_LEAST,
         );
         under.mesh.positions = ellipsoid.iter().map(|p| carving.pull_in(*p)).collect();
         under.planes = carving.planes();
         under.uncovered = carving.uncovered();
-        let entries: Vec<DVec3> = under
-            .mesh
-            .positions
-            .iter()
-            .filter(|p| side.may_reach(**p, margin))
-            .filter_map(|p| {
-                let to = centre - *p;
-                if side.outside(*p) {
-                    let t = side.first_hit(*p, to.normalize_or_zero(), to.length())?;
-                    Some(*p + to.normalize_or_zero() * t)
-                } else {
-                    let near = side.nearest(*p, SEARCH_M)?;
-                    (near.distance > -margin).then(|| side.point(&near))
-                }
-            })
-            .collect();
-        if entries.is_empty() {
+        let mut probes = under.mesh.positions.clone();
+        probes.extend(surface_points_near(side, &under.mesh, margin));
+        let entries: Vec<DVec3> = probes.into_iter().filter_map(entry).collect();
+        under.left_out = entries.len();
+        if entries.is_empty() || round + 1 == TISSUE_CUT_ROUNDS {
             break;
         }
         keep_out.extend(entries.into_iter().map(|p| (depth(&p), p)));
@@ -713,7 +726,10 @@ mod tests {
             DVec3::new(0.066, 0.05, 0.055),
         );
         let under = tissue_under(&side, &pressed, &w, margin, (24, 12));
-        assert!(under.planes > 0 && under.uncovered == 0, "{under:?}");
+        assert!(
+            under.planes > 0 && under.uncovered == 0 && under.left_out == 0,
+            "{under:?}"
+        );
         // Every point of every face, 5 mm apart, not only the vertices, is under the skin.
         let worst = (0..under.mesh.triangles.len())
             .flat_map(|t| under.mesh.triangle_points(t, 0.005))

@@ -88,7 +88,7 @@ impl Tissue {
 }
 
 /// Vertices around and bands of [`Canonical::soft_tissue_meshes_at`]. The walk cuts the
-/// tissue by planes (`containment::tissue_under`), so its faces stay under the skin at any
+/// tissue by planes (`containment::tissue_under`), so its faces lie in the cut body at any
 /// fineness; 48 × 24 made the demo pony's walk 0.76 MB larger.
 pub const SOFT_TISSUE_MESH: (usize, usize) = (32, 16);
 
