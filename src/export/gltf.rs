@@ -379,32 +379,27 @@ pub fn walk(
             // The soft tissue gives way to the skin as it is written: where the stifle
             // swings forward the skin over it follows the patella 6-7 cm into the belly's
             // mass, and no push of the skin along its normal gets it out without tearing.
-            let tissues: Vec<crate::geometry::TriMesh> = model
+            // Each with its faces' points near the skin, which the cut measured last.
+            let (tissues, tissue_between): (Vec<_>, Vec<_>) = model
                 .tissues
                 .par_iter()
                 .map(|t| {
                     let w = world.get(t.segment).copied().unwrap_or(DAffine3::IDENTITY);
-                    crate::model::containment::tissue_under(
+                    let under = crate::model::containment::tissue_under(
                         &written,
                         t,
                         &w,
                         TISSUE_UNDER_M,
                         crate::model::SOFT_TISSUE_MESH,
+                    );
+                    (
+                        under.mesh,
+                        crate::geometry::TriMesh::new(under.near, Vec::new()),
                     )
-                    .mesh
                 })
-                .collect();
+                .unzip();
             let components: Vec<crate::geometry::TriMesh> =
                 bones.into_iter().chain(tissues).chain(muscles).collect();
-            // The tissue's surface between its vertices, as written.
-            let tissue_between: Vec<crate::geometry::TriMesh> = components[bones_end..tissues_end]
-                .par_iter()
-                .map(|m| {
-                    let near =
-                        crate::model::containment::surface_points_near(&written, m, options.margin);
-                    crate::geometry::TriMesh::new(near, Vec::new())
-                })
-                .collect();
             // The components' surfaces between their vertices too, under their names.
             let between_names = names
                 .bones

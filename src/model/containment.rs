@@ -493,6 +493,9 @@ pub struct TissueUnder {
     /// [`SURFACE_POINT_SPACING_M`] apart) still outside the skin or less than the margin
     /// under it after the last round.
     pub left_out: usize,
+    /// The cut mesh's faces' points near the skin ([`surface_points_near`]), which the
+    /// last round measured: what a measure of the faces looks at.
+    pub near: Vec<DVec3>,
 }
 
 /// `tissue`, its segment at `w`, as a mesh of `(around, rings)` that gives way to the
@@ -520,6 +523,7 @@ pub fn tissue_under(
         planes: 0,
         uncovered: 0,
         left_out: 0,
+        near: Vec::new(),
     };
     let axes = w.matrix3 * glam::DMat3::from_quat(tissue.rotation);
     if axes.determinant().abs() < 1e-12 {
@@ -575,9 +579,9 @@ pub fn tissue_under(
         under.mesh.positions = ellipsoid.iter().map(|p| carving.pull_in(*p)).collect();
         under.planes = carving.planes();
         under.uncovered = carving.uncovered();
-        let mut probes = under.mesh.positions.clone();
-        probes.extend(surface_points_near(side, &under.mesh, margin));
-        let entries: Vec<DVec3> = probes.into_iter().filter_map(entry).collect();
+        under.near = surface_points_near(side, &under.mesh, margin);
+        let probes = under.mesh.positions.iter().chain(&under.near);
+        let entries: Vec<DVec3> = probes.copied().filter_map(entry).collect();
         under.left_out = entries.len();
         if entries.is_empty() || round + 1 == TISSUE_CUT_ROUNDS {
             break;
