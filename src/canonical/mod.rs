@@ -114,7 +114,14 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
 
     let params = &spec.creature.skin;
     let shapes: Vec<_> = muscles.iter().map(|m| m.shape(&world)).collect();
-    let mesh = skin_surface(&r, &shapes, params, params.cell, progress)?;
+    let mesh = skin_surface(
+        &r,
+        &shapes,
+        params,
+        params.cell,
+        crate::geometry::implicit::Ground::Level(0.0),
+        progress,
+    )?;
     let mut model = Canonical {
         name: spec.creature.name.clone(),
         segments,
@@ -170,16 +177,18 @@ pub fn build(spec: &Spec, progress: &(dyn Fn(Stage, f64) + Sync)) -> Result<Cano
 
 /// The skin as the builder makes it: the smooth implicit union of the bones the skin wraps,
 /// the muscle `shapes` and the tissue of `r` (all in world coordinates, in whatever pose
-/// `r` holds them), polygonized on a grid of `cell` metres and relaxed. Synthetic posed
-/// targets get their skin this way too, independently of the morph's interpolants.
+/// `r` holds them), clipped by `ground`, polygonized on a grid of `cell` metres and
+/// relaxed. Synthetic posed targets get their skin this way too, independently of the
+/// morph's interpolants.
 pub fn skin_surface(
     r: &Resolved,
     shapes: &[crate::model::MuscleShape],
     params: &crate::spec::SkinParams,
     cell: f64,
+    ground: crate::geometry::implicit::Ground,
     progress: &(dyn Fn(Stage, f64) + Sync),
 ) -> Result<TriMesh, SpecError> {
-    let field = skin::field(r, shapes, params, cell)?;
+    let field = skin::field(r, shapes, params, cell, ground)?;
     let mut mesh =
         crate::geometry::implicit::polygonize(&field, cell, &|f| progress(Stage::Skin, f));
     mesh.keep_largest_component();

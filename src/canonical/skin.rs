@@ -1,7 +1,7 @@
 //! The skin's implicit function: every bone (that the skin wraps), muscle and tissue
 //! ellipsoid as a primitive, inflated by the skin's thickness over it.
 
-use crate::geometry::implicit::{Primitive, SkinField};
+use crate::geometry::implicit::{Ground, Primitive, SkinField};
 use crate::geometry::shapes::{Section, section_frames};
 use crate::model::MuscleShape;
 use crate::spec::{Resolved, SkinParams, SpecError};
@@ -118,13 +118,14 @@ pub const MAX_GRID_POINTS: f64 = 40e6;
 /// Most blocks of the field's spatial index (components spread over tens of metres).
 pub const MAX_BLOCKS: f64 = 4e6;
 
-/// The skin field, clipped at the ground y = 0, once its footprint at `cell` is known to
-/// fit the budget.
+/// The skin field, clipped by `ground`, once its footprint at `cell` is known to fit the
+/// budget.
 pub fn field(
     r: &Resolved,
     muscles: &[MuscleShape],
     p: &SkinParams,
     cell: f64,
+    ground: Ground,
 ) -> Result<SkinField, SpecError> {
     let (prims, groups, blends) = primitives(r, muscles, p);
     let (blocks, grid) = crate::geometry::implicit::footprint(&prims, &blends, cell);
@@ -135,5 +136,5 @@ pub fn field(
             ),
         });
     }
-    Ok(SkinField::new(prims, groups, blends, 0.0))
+    Ok(SkinField::new(prims, groups, blends, ground))
 }

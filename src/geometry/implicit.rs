@@ -151,6 +151,44 @@ impl Primitive {
     }
 }
 
+/// What clips the skin from below: the level ground under a horse standing square, or
+/// each hoof's own sole where the hooves are turned (a tipped hoof keeps its toe).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ground {
+    /// The half-space above `y` = this height.
+    Level(f64),
+    /// Each sole's half-space, near its hoof only.
+    Soles(Vec<Sole>),
+}
+
+/// A hoof's sole: the plane through `point` with the unit `normal` pointing into the hoof,
+/// clipping the field within `reach` of `centre`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sole {
+    /// A point of the plane.
+    pub point: DVec3,
+    /// The plane's unit normal, into the hoof.
+    pub normal: DVec3,
+    /// The hoof's centre: the sole clips only within `reach` of it.
+    pub centre: DVec3,
+    /// How far from `centre` the sole clips, metres.
+    pub reach: f64,
+}
+
+impl Ground {
+    /// The field `body` at `p` clipped by the ground: the larger of the two, as an
+    /// intersection of the skin with the half-spaces.
+    fn clip(&self, body: f64, p: DVec3) -> f64 {
+        match self {
+            Ground::Level(y) => body.max(y - p.y),
+            Ground::Soles(soles) => soles
+                .iter()
+                .filter(|s| s.centre.distance_squared(p) < s.reach * s.reach)
+                .fold(body, |b, s| b.max(s.normal.dot(s.point - p))),
+        }
+    }
+}
+
 /// The skin's implicit function: the exponential smooth minimum of the primitives'
 /// distances (blend radius `blend`), intersected with the half-space above the ground.
 #[derive(Clone, Debug)]
@@ -158,7 +196,7 @@ pub struct SkinField {
     primitives: Vec<Primitive>,
     groups: Vec<u32>,
     group_blend: Vec<f64>,
-    ground: f64,
+    ground: Ground,
     cutoff: f64,
     lo: DVec3,
     block: f64,
@@ -208,7 +246,7 @@ impl SkinField {
         primitives: Vec<Primitive>,
         groups: Vec<u32>,
         group_blend: Vec<f64>,
-        ground: f64,
+        ground: Ground,
     ) -> Self {
         let (lo, hi, cutoff) = padded_bounds(&primitives, &group_blend);
         let block = BLOCK;
@@ -271,7 +309,7 @@ impl SkinField {
             let idx = (c.z as usize * self.dims[1] + c.y as usize) * self.dims[0] + c.x as usize;
             self.smooth_min(p, &self.cells[idx])
         };
-        body.max(self.ground - p.y)
+        self.ground.clip(body, p)
     }
 
     fn smooth_min(&self, p: DVec3, list: &[u32]) -> f64 {
@@ -538,6 +576,60 @@ mod tests {
     }
 
     #[test]
+    fn a_sole_clips_along_its_own_plane_and_only_near_its_hoof() {
+        let ball = |center: DVec3| Primitive::Ellipsoid {
+            center,
+            axes: DMat3::IDENTITY,
+            radii: DVec3::splat(0.1),
+        };
+        // Two balls dipping 5 cm below the ground, 1 m apart.
+        let (a, b) = (DVec3::new(0.0, 0.05, 0.0), DVec3::new(1.0, 0.05, 0.0));
+        let field = |ground: Ground| {
+            SkinField::new(vec![ball(a), ball(b)], vec![0, 1], vec![1e-3; 2], ground)
+        };
+        let level = field(Ground::Level(0.0));
+        let everywhere = Sole {
+            point: DVec3::ZERO,
+            normal: DVec3::Y,
+            centre: DVec3::ZERO,
+            reach: f64::INFINITY,
+        };
+        let same = field(Ground::Soles(vec![everywhere]));
+        let (sunk, behind) = (DVec3::new(0.0, -0.03, 0.0), DVec3::new(-0.05, -0.02, 0.0));
+        for p in [a, b, sunk, behind, b + DVec3::new(0.03, -0.02, 0.01)] {
+            assert_eq!(level.eval(p), same.eval(p), "at {p}");
+        }
+        assert!(level.eval(sunk) > 0.0, "the level ground cuts below y = 0");
+        assert!(
+            level.eval(behind) > 0.0,
+            "the level ground cuts below y = 0"
+        );
+        // The first ball's sole tipped 30° about z through its foot: it cuts the ball along
+        // that plane (keeping what lies below y = 0 behind the foot); the second ball,
+        // beyond its reach, is not cut at all.
+        let n = DVec3::new(-(30f64.to_radians().sin()), 30f64.to_radians().cos(), 0.0);
+        let tipped = field(Ground::Soles(vec![Sole {
+            point: DVec3::ZERO,
+            normal: n,
+            centre: a,
+            reach: 0.3,
+        }]));
+        assert!(
+            tipped.eval(behind) < 0.0,
+            "above the tipped sole, below the ground"
+        );
+        assert!(
+            tipped.eval(a - n * 0.06) > 0.0,
+            "1.7 cm beyond the tipped sole is cut"
+        );
+        let far = b - DVec3::Y * 0.08;
+        assert!(
+            tipped.eval(far) < 0.0,
+            "the far ball is whole below the ground"
+        );
+    }
+
+    #[test]
     fn a_block_crowded_with_components_keeps_every_one_near() {
         // 64 small blobs, each its own component, in one 5 cm block, as a scale model's
         // ribs and muscles are: the centre of every one is inside the skin.
@@ -554,7 +646,7 @@ mod tests {
             .collect();
         let groups = (0..prims.len() as u32).collect();
         let blends = vec![0.0005; prims.len()];
-        let field = SkinField::new(prims, groups, blends, 0.0);
+        let field = SkinField::new(prims, groups, blends, Ground::Level(0.0));
         for i in 0..64 {
             let f = field.eval(centre(i) + DVec3::Y);
             assert!(f < 0.0, "blob {i}'s centre is outside the skin: {f}");
@@ -586,7 +678,7 @@ mod tests {
         ];
         let groups = (0..prims.len() as u32).collect();
         let blends = vec![0.01; prims.len()];
-        let field = SkinField::new(prims, groups, blends, 0.0);
+        let field = SkinField::new(prims, groups, blends, Ground::Level(0.0));
         let mut mesh = polygonize(&field, 0.02, &|_| {});
         let t = mesh.topology();
         assert!(t.watertight && t.manifold, "{t:?}");

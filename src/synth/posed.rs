@@ -6,6 +6,7 @@
 
 use super::Proportions;
 use super::posture::Posture;
+use crate::geometry::implicit::{Ground, Sole};
 use crate::geometry::{Bvh, TriMesh};
 use crate::model::{Canonical, SkinMesh};
 use crate::spec::{Resolved, SkinParams};
@@ -65,6 +66,49 @@ fn nearest(mesh: &TriMesh, bvh: &Bvh, p: DVec3) -> u32 {
     crate::canonical::nearest_vertex(mesh, bvh, p)
 }
 
+/// Each hoof's sole, where the warped truth's skin ends below it standing square (`rest`),
+/// carried with its hoof to `world`. A hoof tipped mid-stride keeps its toe, which the
+/// level ground y = 0 cut off (and moved the toe's marker up the hoof), and a warp that
+/// set the hooves lower keeps their soles: the hoof bones stood 17.6 mm out of the
+/// truth's skin in both. The sole clips within twice the hoof bone's radius of its centre.
+fn soles(truth: &Canonical, rest: &[DAffine3], world: &[DAffine3]) -> Ground {
+    let soles = truth
+        .bones
+        .iter()
+        .filter(|b| b.name.ends_with("_p3") && !b.mesh.positions.is_empty())
+        .filter_map(|b| {
+            let (at, to) = (rest.get(b.segment)?, world.get(b.segment)?);
+            let points: Vec<DVec3> = b
+                .mesh
+                .positions
+                .iter()
+                .map(|p| at.transform_point3(*p))
+                .collect();
+            let centre = points.iter().copied().sum::<DVec3>() / points.len() as f64;
+            let radius = points
+                .iter()
+                .map(|p| p.distance(centre))
+                .fold(0.0, f64::max);
+            // The warped truth's sole: its skin's lowest point near the hoof (the warp
+            // moves the canonical's level ground with the hoof).
+            let reach = 2.0 * radius;
+            let sole = (truth.skin.mesh.positions.iter())
+                .filter(|p| p.distance_squared(centre) < reach * reach)
+                .map(|p| p.y)
+                .fold(f64::INFINITY, f64::min);
+            let sole = if sole.is_finite() { sole } else { 0.0 };
+            let carry = *to * at.inverse();
+            Some(Sole {
+                point: carry.transform_point3(DVec3::new(centre.x, sole, centre.z)),
+                normal: carry.transform_vector3(DVec3::Y).normalize_or(DVec3::Y),
+                centre: carry.transform_point3(centre),
+                reach,
+            })
+        })
+        .collect();
+    Ground::Soles(soles)
+}
+
 /// The skin's thickness, blend radii and grid are lengths of the body: on a target `size`
 /// times the canonical's they scale with it, as the warped canonical's skin does.
 fn scaled(params: &SkinParams, size: f64) -> SkinParams {
@@ -109,8 +153,14 @@ pub fn posed_truth(
     let world = pose.world(truth);
     let shapes = truth.muscle_shapes(&world);
     let resolved = posed_resolved(r, truth, prop, &world);
-    let mesh =
-        crate::canonical::skin_surface(&resolved, &shapes, &params, params.cell, &|_, _| {})?;
+    let mesh = crate::canonical::skin_surface(
+        &resolved,
+        &shapes,
+        &params,
+        params.cell,
+        soles(truth, &rest, &world),
+        &|_, _| {},
+    )?;
     let bvh = Bvh::new(&mesh);
 
     // Markers are placed on the new skin below.
@@ -144,10 +194,16 @@ pub fn posed_truth(
     for (f, p) in out.features.iter_mut().zip(&feature_at) {
         f.vertex = nearest(&mesh, &bvh, *p);
     }
+    // A marker sits on the skin over its landmark: at the surface point nearest the
+    // landmark's posed position. Snapped to the nearest vertex of the new mesh instead, it
+    // took up to 7.5 mm of error (half an edge) on a target standing square, against the
+    // 1 mm of noise asked.
     for m in &mut out.markers {
         let at = m.anchor.position(&world, &shapes, &truth.tissues);
         m.vertex = nearest(&mesh, &bvh, at);
-        m.position = mesh.positions[m.vertex as usize];
+        m.position = bvh
+            .closest_point(at, f64::INFINITY)
+            .map_or(mesh.positions[m.vertex as usize], |c| c.point);
         m.anchor = m
             .anchor
             .reattached(m.position, &world, &shapes, &truth.tissues);
