@@ -548,14 +548,14 @@ pub fn tissue_under(
     // Where a point of the mesh outside the skin or less than `margin` under it enters
     // the skin: along its line to the centre (the first surface met from outside is the
     // outer envelope), else at its closest skin point.
+    // The rays are cast once: `may_reach` would cast them again for a point far outside.
     let entry = |p: DVec3| -> Option<DVec3> {
-        if !side.may_reach(p, margin) {
+        let outside = side.outside(p);
+        if !outside && side.closest_unsigned(p, margin).is_none() {
             return None;
         }
         let to = centre - p;
-        if side.outside(p)
-            && let Some(t) = side.first_hit(p, to.normalize_or_zero(), to.length())
-        {
+        if outside && let Some(t) = side.first_hit(p, to.normalize_or_zero(), to.length()) {
             return Some(p + to.normalize_or_zero() * t);
         }
         let near = side.nearest(p, SEARCH_M)?;
