@@ -341,7 +341,7 @@ pub fn walk(
                         m,
                         options.margin,
                     );
-                    crate::geometry::TriMesh::new(near, Vec::new())
+                    crate::geometry::TriMesh::points(near)
                 })
                 .collect();
             let points: Vec<&[DVec3]> = firm
@@ -392,10 +392,7 @@ pub fn walk(
                         TISSUE_UNDER_M,
                         crate::model::SOFT_TISSUE_MESH,
                     );
-                    (
-                        under.mesh,
-                        crate::geometry::TriMesh::new(under.near, Vec::new()),
-                    )
+                    (under.mesh, crate::geometry::TriMesh::points(under.near))
                 })
                 .unzip();
             let components: Vec<crate::geometry::TriMesh> =

@@ -45,6 +45,12 @@ impl TriMesh {
         }
     }
 
+    /// Points alone, no faces: a part the containment measures look at only near the skin
+    /// (the points of a surface between its vertices).
+    pub fn points(positions: Vec<DVec3>) -> Self {
+        Self::new(positions, Vec::new())
+    }
+
     /// Appends `other`, re-indexing its triangles.
     pub fn append(&mut self, other: &TriMesh) {
         let base = self.positions.len() as u32;

@@ -140,7 +140,7 @@ pub fn components_outside(model: &Canonical) -> ComponentsOutside {
     for (name, m) in every {
         let near = surface_points_near(&side, &m, CoverOptions::default().margin);
         parts.push((name.clone(), m));
-        parts.push((name, crate::geometry::TriMesh::new(near, Vec::new())));
+        parts.push((name, crate::geometry::TriMesh::points(near)));
     }
     let named: Vec<(&str, &crate::geometry::TriMesh)> =
         parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
