@@ -271,8 +271,10 @@ fn markers(
         .map(|m| {
             let vertex = nearest_vertex(skin, skin_bvh, m.at);
             let position = skin.positions[vertex as usize];
-            let anchor = comps
-                .anchor(position, world, shapes, MARKER_BONE_SLACK)
+            let named =
+                m.on.and_then(|s| Some(Anchor::on_bone(s, world.get(s)?, position)));
+            let anchor = named
+                .or_else(|| comps.anchor(position, world, shapes, MARKER_BONE_SLACK))
                 .unwrap_or(Anchor::Bone {
                     segment: 0,
                     local: world[0].inverse().transform_point3(position),

@@ -417,6 +417,12 @@ pub struct MarkerItem {
     pub id: String,
     /// Landmark position, world.
     pub at: [f64; 3],
+    /// The segment whose bone carries the landmark (an `l_` marker names the left one; its
+    /// mirror takes the right): for a landmark nearer another component at rest than its
+    /// own bone, as the point of the elbow is to the ribs. By default, the nearest bone
+    /// or muscle.
+    #[serde(default)]
+    pub on: Option<String>,
 }
 
 /// zones.toml.

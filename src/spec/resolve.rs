@@ -94,6 +94,8 @@ pub struct MarkerDef {
     pub id: String,
     /// Landmark, world.
     pub at: DVec3,
+    /// The segment whose bone carries it, when the spec names one (markers.toml `on`).
+    pub on: Option<usize>,
 }
 
 /// The flat, checked creature description.
@@ -843,7 +845,19 @@ impl Spec {
         // Markers, in protocol order.
         const MK: &str = "markers.toml";
         let protocol_ids: Vec<&str> = protocol::markers().iter().map(|m| m.id.as_str()).collect();
-        let mut given: HashMap<String, DVec3> = HashMap::new();
+        let mut given: HashMap<String, (DVec3, Option<usize>)> = HashMap::new();
+        let segment_names: Vec<String> = segs.iter().map(|s| s.name.clone()).collect();
+        let segment_of = |m: &MarkerItem| -> Result<Option<usize>, SpecError> {
+            let Some(name) = &m.on else { return Ok(None) };
+            match segs.iter().position(|s| &s.name == name) {
+                Some(i) => Ok(Some(i)),
+                None => Err(self.unknown(MK, "on", name, name, "segment", segment_names.iter())),
+            }
+        };
+        let mirror_of = |on: Option<usize>| -> Option<usize> {
+            let name = segs[on?].name.strip_prefix("l_")?;
+            segs.iter().position(|s| s.name == format!("r_{name}"))
+        };
         for m in &self.markers.marker {
             if !protocol_ids.contains(&m.id.as_str()) {
                 let ids: Vec<String> = protocol_ids.iter().map(|s| s.to_string()).collect();
@@ -853,7 +867,10 @@ impl Spec {
                     hint: closest_name(&m.id, ids.iter(), false),
                 });
             }
-            if given.insert(m.id.clone(), v3(m.at)).is_some() {
+            if given
+                .insert(m.id.clone(), (v3(m.at), segment_of(m)?))
+                .is_some()
+            {
                 return Err(self.duplicate(MK, "id", &m.id));
             }
         }
@@ -863,12 +880,13 @@ impl Spec {
             let at = given.get(*id).copied().or_else(|| {
                 id.strip_prefix("r_")
                     .and_then(|rest| given.get(&format!("l_{rest}")))
-                    .map(|p| *p * MIRROR)
+                    .map(|(p, on)| (*p * MIRROR, mirror_of(*on).or(*on)))
             });
             match at {
-                Some(at) => markers.push(MarkerDef {
+                Some((at, on)) => markers.push(MarkerDef {
                     id: id.to_string(),
                     at,
+                    on,
                 }),
                 None => missing.push(id.to_string()),
             }
@@ -1221,6 +1239,39 @@ mod tests {
             "{msg}"
         );
         assert!(msg.contains("did you mean `l_stifle`"), "{msg}");
+    }
+
+    #[test]
+    fn a_marker_on_a_segment_that_does_not_exist_is_refused() {
+        let e = edited(
+            "markers.toml",
+            "id = \"l_olecranon\"\n",
+            "id = \"l_olecranon\"\non = \"l_radus\"\n",
+        )
+        .expect_err("bad");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("markers.toml:") && msg.contains("`l_radus` is not a defined segment"),
+            "{msg}"
+        );
+        assert!(msg.contains("did you mean `radius`"), "{msg}");
+    }
+
+    #[test]
+    fn a_left_marker_on_its_bone_puts_its_mirror_on_the_right_one() {
+        let r = edited(
+            "markers.toml",
+            "id = \"l_olecranon\"\n",
+            "id = \"l_olecranon\"\non = \"l_radius\"\n",
+        )
+        .unwrap();
+        let on = |id: &str| {
+            let m = r.markers.iter().find(|m| m.id == id).unwrap();
+            m.on.map(|s| r.segments[s].name.as_str())
+        };
+        assert_eq!(on("l_olecranon"), Some("l_radius"));
+        assert_eq!(on("r_olecranon"), Some("r_radius"));
+        assert_eq!(on("l_stifle"), None);
     }
 
     #[test]
