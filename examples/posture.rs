@@ -91,6 +91,24 @@ fn main() -> anyhow::Result<()> {
                     );
                 }
             }
+            // Segment lengths (joint to its farthest child's joint) 3 % or more off the truth's.
+            let bone = |c: &canter::model::Canonical, i: usize| {
+                c.segments
+                    .iter()
+                    .filter(|x| x.parent == Some(i))
+                    .map(|x| {
+                        x.world_from_segment
+                            .translation
+                            .distance(c.segments[i].world_from_segment.translation)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            for (i, m) in run.morph.model.segments.iter().enumerate() {
+                let (a, b) = (bone(&run.morph.model, i), bone(&s.truth, i));
+                if b > 0.0 && (a / b - 1.0).abs() > 0.03 {
+                    println!("  length {:14} {:+.1} %", m.name, 100.0 * (a / b - 1.0));
+                }
+            }
             let comp = canter::morph::from_markers(
                 &canonical,
                 &s.markers.iter().map(|p| Some(*p)).collect::<Vec<_>>(),

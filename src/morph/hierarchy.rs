@@ -36,6 +36,40 @@ pub struct Placement {
     pub overall: f64,
 }
 
+impl Placement {
+    /// The placement with each segment `i` stretched by `stretch[i]` along its long axis
+    /// (its frame's z): its bone and everything fixed in its frame, and the joints of its
+    /// children, which carry the segments below along; every segment keeps its turn. The
+    /// limb fit measures these stretches ([`super::limbs::fit_limbs`]).
+    pub fn stretched(&self, model: &Canonical, stretch: &[f64]) -> Placement {
+        let n = self.frames.len().min(model.segments.len());
+        let factor = |i: usize| {
+            stretch
+                .get(i)
+                .copied()
+                .filter(|f| f.is_finite() && *f > 0.0)
+        };
+        let mut frames = self.frames.clone();
+        let mut scales = self.scales.clone();
+        for i in 0..n {
+            if let Some(f) = factor(i) {
+                scales[i] = DMat3::from_diagonal(DVec3::new(1.0, 1.0, f)) * scales[i];
+            }
+            let Some(p) = model.segments[i].parent.filter(|&p| p < i) else {
+                continue;
+            };
+            let mut local = self.frames[p].inverse() * self.frames[i];
+            local.translation.z *= factor(p).unwrap_or(1.0);
+            frames[i] = frames[p] * local;
+        }
+        Placement {
+            frames,
+            scales,
+            overall: self.overall,
+        }
+    }
+}
+
 /// The entry of a per-segment table of morph.toml for `seg` (by full or unprefixed name).
 fn entry<'a, T>(table: &'a std::collections::BTreeMap<String, T>, seg: &Segment) -> Option<&'a T> {
     let bare = seg

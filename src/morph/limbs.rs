@@ -18,9 +18,14 @@
 use crate::model::{Anchor, Canonical};
 use glam::{DAffine3, DQuat, DVec3};
 
-/// The roots of the limbs, and of the neck (C7 down to the skull): each is the root and
-/// everything below it.
-const ROOTS: [&str; 5] = ["l_scapula", "r_scapula", "l_femur", "r_femur", "c7"];
+/// The roots of the fit problems: the fore pair, the hind pair, and the neck (C7 down to
+/// the skull); each problem is its roots and everything below them. A pair is fitted as
+/// one, so that its two sides can share their conformation ([`SYMMETRY`]).
+const ROOTS: [&[&str]; 3] = [
+    &["l_scapula", "r_scapula"],
+    &["l_femur", "r_femur"],
+    &["c7"],
+];
 
 /// Weight of the prior on a free turn (toward the canonical's angle) and on a hinge's
 /// flexion (toward the placed hierarchy's), metres of marker residual per radian.
@@ -68,6 +73,20 @@ const FREE: [&str; 6] = [
     "r_femur",
 ];
 
+/// Weight of the prior on a limb segment's length (its log-stretch toward the placed
+/// hierarchy's), metres of marker residual per unit: a 10 % longer cannon costs as much as
+/// 5 mm of misfit. The hierarchy measures a segment's length between joint centres that
+/// its rules' similarity fits place; across a flexed joint those average two turns, and
+/// on a hind flexed at a walk they put the cannon 9 % and the pastern 14 % long, which
+/// the turns alone can only take up by bending the joints wrong.
+const LENGTH: f64 = 0.05;
+
+/// Weight of the prior that a segment and its twin on the other side have one length,
+/// metres of marker residual per unit of log-length difference (5 % costs as much as
+/// 1 cm of misfit): the two sides of a horse share a conformation, never a posture, so a
+/// leg that stands square measures the bones of the one that steps.
+const SYMMETRY: f64 = 0.2;
+
 /// Gauss-Newton steps; the fit converges in three to six.
 const STEPS: usize = 12;
 
@@ -90,8 +109,6 @@ enum Joint {
 }
 
 impl Joint {
-    /// The prior's weights along the segment's frame axes, and where it holds each turn
-    /// component given the placed turn `placed`.
     fn prior(self, placed: DVec3) -> (DVec3, DVec3) {
         match self {
             Joint::Free => (DVec3::splat(PRIOR), DVec3::ZERO),
@@ -122,6 +139,12 @@ struct Limb {
     /// A marker residual beyond this (metres) counts linearly, not squared (Huber), so one
     /// misplaced marker cannot bend the limb to itself.
     robust: f64,
+    /// Whether each segment's length is fitted too ([`LENGTH`]): then `theta` holds, after
+    /// the turns, one log-stretch per segment along its long axis (its frame's z).
+    lengths: bool,
+    /// With `lengths`: each segment and its twin (indices in `segments`), and the log of
+    /// their placed lengths' ratio, which [`SYMMETRY`] holds toward 0 with the stretches.
+    twins: Vec<(usize, usize, f64)>,
 }
 
 impl Limb {
@@ -137,12 +160,36 @@ impl Limb {
     /// The limb's segments (indices in `segments`) that turn marker `m`'s segment: its own
     /// and its ancestors within the limb.
     fn turning(&self, m: usize) -> impl Iterator<Item = usize> + '_ {
-        let own = self
-            .markers
-            .get(m)
-            .and_then(|&(s, ..)| self.segments.iter().position(|&x| x == s));
-        std::iter::successors(own, |&k| self.parent[k])
+        std::iter::successors(self.own(m), |&k| self.parent[k])
     }
+
+    /// The index in `segments` of marker `m`'s segment.
+    fn own(&self, m: usize) -> Option<usize> {
+        self.markers
+            .get(m)
+            .and_then(|&(s, ..)| self.segments.iter().position(|&x| x == s))
+    }
+
+    /// Segment `k`'s stretch along its long axis under `theta` (1 when lengths are not
+    /// fitted).
+    fn stretch(&self, theta: &[f64], k: usize) -> f64 {
+        if self.lengths {
+            theta[3 * self.segments.len() + k].exp()
+        } else {
+            1.0
+        }
+    }
+
+    /// The number of parameters: three turn components per segment, and a length each
+    /// when lengths are fitted.
+    fn parameters(&self) -> usize {
+        self.segments.len() * if self.lengths { 4 } else { 3 }
+    }
+}
+
+/// `v` stretched by `f` along z, a segment frame's long axis.
+fn along_z(v: DVec3, f: f64) -> DVec3 {
+    DVec3::new(v.x, v.y, v.z * f)
 }
 
 /// The segment that carries marker anchor `a` rigidly: its bone's segment, the segment of
@@ -165,7 +212,8 @@ pub(crate) fn carrier(model: &Canonical, a: &Anchor, p: DVec3) -> Option<usize> 
 }
 
 /// World frames of the limb's segments with turns `theta` (a rotation vector per
-/// segment, in its own frame, on top of the model's rest frames).
+/// segment, in its own frame, on top of the model's rest frames), each child's joint moved
+/// along its parent's long axis by the parent's stretch.
 fn frames(model: &Canonical, limb: &Limb, theta: &[f64], out: &mut [DAffine3]) {
     for (k, &s) in limb.segments.iter().enumerate() {
         let seg = &model.segments[s];
@@ -175,16 +223,18 @@ fn frames(model: &Canonical, limb: &Limb, theta: &[f64], out: &mut [DAffine3]) {
             Some(p) => out[p],
             None => DAffine3::IDENTITY,
         };
-        out[s] = parent
-            * DAffine3::from_rotation_translation(relative, seg.parent_from_segment.translation);
+        let stretch = limb.parent[k].map_or(1.0, |j| limb.stretch(theta, j));
+        let joint = along_z(seg.parent_from_segment.translation, stretch);
+        out[s] = parent * DAffine3::from_rotation_translation(relative, joint);
     }
 }
 
 fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine3]) -> Vec<f64> {
     frames(model, limb, theta, world);
     let mut r = Vec::with_capacity(limb.markers.len() * 3 + theta.len());
-    for &(s, local, target) in &limb.markers {
-        let d = world[s].transform_point3(local) - target;
+    for (m, &(s, local, target)) in limb.markers.iter().enumerate() {
+        let f = limb.own(m).map_or(1.0, |k| limb.stretch(theta, k));
+        let d = world[s].transform_point3(along_z(local, f)) - target;
         r.extend([d.x, d.y, d.z]);
     }
     for (k, (w, to)) in limb.prior.iter().enumerate() {
@@ -194,6 +244,15 @@ fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine
         }
         let d = d * *w;
         r.extend([d.x, d.y, d.z]);
+    }
+    if limb.lengths {
+        let n = limb.segments.len();
+        r.extend(theta[3 * n..].iter().map(|l| l * LENGTH));
+        r.extend(
+            limb.twins
+                .iter()
+                .map(|&(a, b, d)| SYMMETRY * (d + theta[3 * n + a] - theta[3 * n + b])),
+        );
     }
     r
 }
@@ -217,24 +276,52 @@ fn right_jacobian(v: DVec3) -> glam::DMat3 {
 }
 
 /// The residuals' derivatives by each turn component (`rows` residuals by one column per
-/// component), with `world` the frames at `theta`: a turn δ of segment k moves a marker it
-/// carries, at y in k's frame, by L_k·((J(v_k)·δ) × y).
-fn jacobian(limb: &Limb, theta: &[f64], world: &[DAffine3], rows: usize) -> nalgebra::DMatrix<f64> {
-    let mut jac = nalgebra::DMatrix::<f64>::zeros(rows, theta.len());
-    let turns: Vec<glam::DMat3> = (0..limb.segments.len())
+/// parameter), with `world` the frames at `theta`: a turn δ of segment k moves a marker it
+/// carries, at y in k's frame, by L_k·((J(v_k)·δ) × y); a log-stretch of k moves it by
+/// k's axis times the z, in k's frame, of the marker (on k) or of the joint below k that
+/// carries it.
+fn jacobian(
+    model: &Canonical,
+    limb: &Limb,
+    theta: &[f64],
+    world: &[DAffine3],
+    rows: usize,
+) -> nalgebra::DMatrix<f64> {
+    let n = limb.segments.len();
+    let mut jac = nalgebra::DMatrix::<f64>::zeros(rows, limb.parameters());
+    let turns: Vec<glam::DMat3> = (0..n)
         .map(|k| right_jacobian(DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2])))
         .collect();
     let inverse: Vec<DAffine3> = limb.segments.iter().map(|&s| world[s].inverse()).collect();
     for (m, &(s, local, _)) in limb.markers.iter().enumerate() {
-        let p = world[s].transform_point3(local);
+        let own = limb.own(m).map_or(1.0, |k| limb.stretch(theta, k));
+        let p = world[s].transform_point3(along_z(local, own));
+        let mut below: Option<usize> = None;
         for k in limb.turning(m) {
+            let axes = world[limb.segments[k]].matrix3;
             let y = inverse[k].transform_point3(p);
             for c in 0..3 {
-                let d = world[limb.segments[k]].matrix3 * turns[k].col(c).cross(y);
+                let d = axes * turns[k].col(c).cross(y);
                 for (row, v) in [d.x, d.y, d.z].into_iter().enumerate() {
                     jac[(3 * m + row, 3 * k + c)] = v;
                 }
             }
+            if limb.lengths {
+                let z = match below {
+                    None => local.z,
+                    Some(b) => {
+                        model.segments[limb.segments[b]]
+                            .parent_from_segment
+                            .translation
+                            .z
+                    }
+                };
+                let d = axes.col(2) * (z * limb.stretch(theta, k));
+                for (row, v) in [d.x, d.y, d.z].into_iter().enumerate() {
+                    jac[(3 * m + row, 3 * n + k)] = v;
+                }
+            }
+            below = Some(k);
         }
     }
     let prior = 3 * limb.markers.len();
@@ -244,6 +331,15 @@ fn jacobian(limb: &Limb, theta: &[f64], world: &[DAffine3], rows: usize) -> nalg
         }
         if let Some((j, share)) = limb.follows(k) {
             jac[(prior + 3 * k, 3 * j)] = -share * w.x;
+        }
+    }
+    if limb.lengths {
+        for k in 0..n {
+            jac[(prior + 3 * n + k, 3 * n + k)] = LENGTH;
+        }
+        for (t, &(a, b, _)) in limb.twins.iter().enumerate() {
+            jac[(prior + 4 * n + t, 3 * n + a)] = SYMMETRY;
+            jac[(prior + 4 * n + t, 3 * n + b)] = -SYMMETRY;
         }
     }
     jac
@@ -336,7 +432,7 @@ fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     for _ in 0..STEPS {
         frames(model, limb, &theta, &mut world);
         // Iteratively reweighted: a marker beyond `robust` weighs robust / residual.
-        let mut jac = jacobian(limb, &theta, &world, r.len());
+        let mut jac = jacobian(model, limb, &theta, &world, r.len());
         let mut weighted = r.clone();
         for (m, x) in r[..markers].chunks(3).map(distance).enumerate() {
             if x > limb.robust {
@@ -371,27 +467,30 @@ fn fit(model: &Canonical, limb: &Limb, mut theta: Vec<f64>) -> Vec<f64> {
     theta
 }
 
-/// The fit problem of the limb below segment `root`, and its turns as placed: `None` when
-/// fewer than three measured markers ride on it.
+/// The fit problem of the limbs below segments `roots`, and its turns as placed: `None`
+/// when fewer than three measured markers ride on them.
 fn limb_problem(
     model: &Canonical,
     canonical: &Canonical,
-    root: &str,
+    roots: &[&str],
     target: &[DVec3],
     measured: &[bool],
+    lengths: bool,
 ) -> Option<(Limb, Vec<f64>)> {
     let n = model.segments.len();
-    let r = model.segment(root)?;
     let rot =
         |m: &Canonical, i: usize| DQuat::from_mat3(&m.segments[i].parent_from_segment.matrix3);
     let mut inside = vec![false; n];
-    inside[r] = true;
-    let mut segments = vec![r];
-    for i in r + 1..n {
-        if let Some(p) = model.segments[i].parent
-            && inside[p]
-        {
+    for root in roots {
+        inside[model.segment(root)?] = true;
+    }
+    // Parents first, as the model stores them.
+    let mut segments = Vec::new();
+    for i in 0..n {
+        if model.segments[i].parent.is_some_and(|p| inside[p]) {
             inside[i] = true;
+        }
+        if inside[i] {
             segments.push(i);
         }
     }
@@ -429,12 +528,13 @@ fn limb_problem(
             segments.iter().position(|&x| x == p)
         })
         .collect();
+    let neck = roots.contains(&"c7");
     let kinds: Vec<Joint> = segments
         .iter()
         .map(|&s| {
             let name = model.segments[s].name.as_str();
             let follows = FOLLOWS.iter().find(|(n, _)| name.ends_with(n));
-            if root == "c7" {
+            if neck {
                 Joint::Neck
             } else if FREE.contains(&name) {
                 Joint::Free
@@ -452,7 +552,27 @@ fn limb_problem(
         .zip(&placed)
         .map(|(k, p)| k.prior(*p))
         .collect();
-    let theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+    // The neck's links are short and their markers few: only the limbs' lengths are fitted.
+    let lengths = lengths && !neck;
+    let length = |s: usize| model.segments[s].tip.length().max(1e-9).ln();
+    let twins = if lengths {
+        segments
+            .iter()
+            .enumerate()
+            .filter_map(|(a, &s)| {
+                let name = model.segments[s].name.strip_prefix("l_")?;
+                let t = model.segment(&format!("r_{name}"))?;
+                let b = segments.iter().position(|&x| x == t)?;
+                Some((a, b, length(s) - length(t)))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+    if lengths {
+        theta.resize(4 * segments.len(), 0.0);
+    }
     let limb = Limb {
         segments,
         markers,
@@ -461,37 +581,46 @@ fn limb_problem(
         prior,
         parent,
         robust: robust(model, canonical),
+        lengths,
+        twins,
     };
     Some((limb, theta))
 }
 
 /// Turns every limb of `model` (a placed, morphed model) to fit the `target` markers
-/// (world frame, protocol order) that are `measured`, keeping every segment's length and
-/// shape; the segments below a limb follow it, and the model's marker positions are
-/// re-evaluated. A limb with fewer than three measured markers is left as placed.
+/// (world frame, protocol order) that are `measured`, keeping every segment's shape; the
+/// segments below a limb follow it, and the model's marker positions are re-evaluated. A
+/// limb with fewer than three measured markers is left as placed. With `lengths`, each
+/// limb segment's length is fitted too: the stretch along its long axis that the markers
+/// ask for is returned, per segment (1 where not fitted), and not applied (the caller
+/// rebuilds the components at those lengths); the turns are those fitted with it.
 pub fn fit_limbs(
     model: &mut Canonical,
     canonical: &Canonical,
     target: &[DVec3],
     measured: &[bool],
-) {
+    lengths: bool,
+) -> Vec<f64> {
     let n = model.segments.len();
+    let mut stretch = vec![1.0; n];
     if canonical.segments.len() != n {
-        return;
+        return stretch;
     }
     let mut relative: Vec<Option<DQuat>> = vec![None; n];
     for root in ROOTS {
-        let Some((limb, theta)) = limb_problem(model, canonical, root, target, measured) else {
+        let Some((limb, theta)) = limb_problem(model, canonical, root, target, measured, lengths)
+        else {
             continue;
         };
         let theta = fit(model, &limb, theta);
         for (k, &s) in limb.segments.iter().enumerate() {
             let v = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]);
             relative[s] = Some(limb.rest[k] * DQuat::from_scaled_axis(v));
+            stretch[s] = limb.stretch(&theta, k);
         }
     }
     if relative.iter().all(Option::is_none) {
-        return;
+        return stretch;
     }
     // The turned frames, parents first, everything else following its parent.
     let mut world: Vec<DAffine3> = Vec::with_capacity(n);
@@ -507,6 +636,7 @@ pub fn fit_limbs(
         world.push(w);
     }
     model.set_frames(&world);
+    stretch
 }
 
 #[cfg(test)]
@@ -515,13 +645,26 @@ mod tests {
     use crate::anim::pose::{Pose, baked};
     use crate::morph::posture::{angle_deg, joint_turns};
 
+    /// `c` in `pose`, and its markers where their anchors carry them.
+    fn posed_markers(c: &Canonical, pose: &Pose) -> (Canonical, Vec<DVec3>) {
+        let turned = baked(c, &pose.world(c), c.skin.mesh.positions.clone());
+        let frames = turned.rest_transforms();
+        let shapes = turned.muscle_shapes(&frames);
+        let target = turned
+            .markers
+            .iter()
+            .map(|m| m.anchor.position(&frames, &shapes, &turned.tissues))
+            .collect();
+        (turned, target)
+    }
+
     #[test]
     fn the_jacobian_is_the_residuals_derivative() {
         let c = crate::glb::test_canonical();
         let target: Vec<DVec3> = c.markers.iter().map(|m| m.position).collect();
         let measured = vec![true; target.len()];
         for root in ROOTS {
-            let (limb, theta) = limb_problem(c, c, root, &target, &measured).unwrap();
+            let (limb, theta) = limb_problem(c, c, root, &target, &measured, true).unwrap();
             // Turns well away from zero, where the exponential's Jacobian is not the identity.
             let theta: Vec<f64> = theta
                 .iter()
@@ -530,7 +673,7 @@ mod tests {
                 .collect();
             let mut world = c.rest_transforms();
             let r = residuals(c, &limb, &theta, &mut world);
-            let jac = jacobian(&limb, &theta, &world, r.len());
+            let jac = jacobian(c, &limb, &theta, &world, r.len());
             let h = 1e-6;
             for (p, column) in jac.column_iter().enumerate() {
                 let mut t = theta.clone();
@@ -540,7 +683,7 @@ mod tests {
                     let fd = (a - b) / h;
                     assert!(
                         (fd - column[k]).abs() < 1e-4,
-                        "{root}: d r{k} / d theta{p}: {} analytic, {fd} by differences",
+                        "{root:?}: d r{k} / d theta{p}: {} analytic, {fd} by differences",
                         column[k]
                     );
                 }
@@ -559,7 +702,7 @@ mod tests {
             .unwrap();
         target[moved] += DVec3::new(0.0, 0.0, -0.08);
         let mut model = c.clone();
-        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()], false);
         let (worst, id) = model
             .markers
             .iter()
@@ -586,18 +729,9 @@ mod tests {
         pose.flex(c, c.segment("l_fore_cannon").unwrap(), -0.3);
         pose.flex(c, c.segment("r_tarsus").unwrap(), -0.4);
         pose.flex(c, c.segment("r_humerus").unwrap(), 0.3);
-        let turned = baked(c, &pose.world(c), c.skin.mesh.positions.clone());
-        let shapes = turned.muscle_shapes(&turned.rest_transforms());
-        let target: Vec<DVec3> = turned
-            .markers
-            .iter()
-            .map(|m| {
-                m.anchor
-                    .position(&turned.rest_transforms(), &shapes, &turned.tissues)
-            })
-            .collect();
+        let (turned, target) = posed_markers(c, &pose);
         let mut model = c.clone();
-        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()], false);
         let (got, want) = (joint_turns(&model, c), joint_turns(&turned, c));
         for name in [
             "l_carpus",
@@ -620,5 +754,44 @@ mod tests {
             / target.len() as f64)
             .sqrt();
         assert!(rms < 2e-3, "markers {rms} m r.m.s. after the fit");
+    }
+
+    #[test]
+    fn a_flexed_hind_placed_too_long_is_measured_at_its_own_length() {
+        use crate::morph::components::morphed_model;
+        use crate::morph::hierarchy::Placement;
+        let c = crate::glb::test_canonical();
+        let n = c.segments.len();
+        let mut pose = Pose::rest(c);
+        pose.flex(c, c.segment("l_hind_p1").unwrap(), 0.7);
+        pose.flex(c, c.segment("l_hind_p3").unwrap(), 0.4);
+        let (_, target) = posed_markers(c, &pose);
+        // The hinds placed as the hierarchy places a hind flexed at a walk, the cannon 9 %
+        // and the pastern 14 % long, and the right cannon as long (a conformation misread
+        // on both sides).
+        let rest = Placement {
+            frames: c.segments.iter().map(|s| s.world_from_segment).collect(),
+            scales: vec![glam::DMat3::IDENTITY; n],
+            overall: 1.0,
+        };
+        let mut long = vec![1.0; n];
+        long[c.segment("l_hind_cannon").unwrap()] = 1.09;
+        long[c.segment("l_hind_p1").unwrap()] = 1.14;
+        long[c.segment("r_hind_cannon").unwrap()] = 1.09;
+        let mut model = morphed_model(c, &rest.stretched(c, &long), &[]);
+        let got = fit_limbs(&mut model, c, &target, &vec![true; target.len()], true);
+        for (name, want) in [
+            ("l_hind_cannon", 1.0 / 1.09),
+            ("l_hind_p1", 1.0 / 1.14),
+            ("r_hind_cannon", 1.0 / 1.09),
+            ("r_hind_p1", 1.0),
+            ("l_radius", 1.0),
+        ] {
+            let f = got[c.segment(name).unwrap()];
+            assert!(
+                (f / want - 1.0).abs() < 0.02,
+                "{name}: stretched {f:.3}, should be {want:.3}"
+            );
+        }
     }
 }

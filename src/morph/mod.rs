@@ -282,6 +282,16 @@ fn place_once(
 /// pass before found.
 const UNPOSE_PASSES: usize = 3;
 
+/// A limb segment's length is rebuilt when the limb fit asks for a stretch off 1 by more
+/// than this.
+const RESTRETCH: f64 = 0.01;
+
+/// The limbs rebuilt at the lengths their markers ask for are kept when they cut the
+/// measured markers' cost to this share or less: a smaller gain is a length read from
+/// the noise and the conformation's misfit (kept at any gain, the rest state of a posed
+/// horse tore 5 edges in a walk frame where it tore 2).
+const RESTRETCH_GAIN: f64 = 0.8;
+
 /// The hierarchy placed on `shape_from`, the components scaled; then, given `pose`, turned
 /// into that model's posture; then the limbs fitted to the target markers (`shape_from`,
 /// or `pose`'s markers where given). Each rule named in `factors` scales by that much more
@@ -308,15 +318,30 @@ fn shape_and_fit(
             s.net *= f.factor;
         }
     }
-    let mut model = components::morphed_model(canonical, &placement, &scales);
-    let target = match pose {
-        Some((posed, target)) => {
-            model = unpose::posed_like(&model, posed);
-            target
+    let build = |placement: &hierarchy::Placement| {
+        let model = components::morphed_model(canonical, placement, &scales);
+        match pose {
+            Some((posed, _)) => unpose::posed_like(&model, posed),
+            None => model,
         }
-        None => shape_from,
     };
-    limbs::fit_limbs(&mut model, canonical, target, measured);
+    let target = pose.map_or(shape_from, |(_, target)| target);
+    let mut model = build(&placement);
+    let stretch = limbs::fit_limbs(&mut model.clone(), canonical, target, measured, true);
+    limbs::fit_limbs(&mut model, canonical, target, measured, false);
+    // The limbs' markers ask for other segment lengths than the hierarchy measured (a
+    // flexed joint's rules average two turns): the components are built again at those
+    // lengths and the limbs turned again, kept where they fit the measured markers clearly
+    // better ([`RESTRETCH_GAIN`]; a length can also buy a fit that gives up a marker: a
+    // hock flexed 70° once put its fetlock 9 cm off).
+    if stretch.iter().any(|f| (f - 1.0).abs() > RESTRETCH) {
+        let mut stretched = build(&placement.stretched(canonical, &stretch));
+        limbs::fit_limbs(&mut stretched, canonical, target, measured, false);
+        let cost = |m: &Canonical| limbs::marker_cost(m, canonical, target, measured);
+        if cost(&stretched) < RESTRETCH_GAIN * cost(&model) {
+            model = stretched;
+        }
+    }
     (model, placement.overall, scales)
 }
 
