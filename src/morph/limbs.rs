@@ -109,6 +109,8 @@ enum Joint {
 }
 
 impl Joint {
+    /// The prior's weights along the segment's frame axes, and where it holds each turn
+    /// component given the placed turn `placed`.
     fn prior(self, placed: DVec3) -> (DVec3, DVec3) {
         match self {
             Joint::Free => (DVec3::splat(PRIOR), DVec3::ZERO),
@@ -560,8 +562,9 @@ fn limb_problem(
             .iter()
             .enumerate()
             .filter_map(|(a, &s)| {
-                let name = model.segments[s].name.strip_prefix("l_")?;
-                let t = model.segment(&format!("r_{name}"))?;
+                let name = &model.segments[s].name;
+                let t =
+                    model.segment(&super::align::twin(name).filter(|_| name.starts_with("l_"))?)?;
                 let b = segments.iter().position(|&x| x == t)?;
                 Some((a, b, length(s) - length(t)))
             })
@@ -588,39 +591,28 @@ fn limb_problem(
 }
 
 /// Turns every limb of `model` (a placed, morphed model) to fit the `target` markers
-/// (world frame, protocol order) that are `measured`, keeping every segment's shape; the
-/// segments below a limb follow it, and the model's marker positions are re-evaluated. A
-/// limb with fewer than three measured markers is left as placed. With `lengths`, each
-/// limb segment's length is fitted too: the stretch along its long axis that the markers
-/// ask for is returned, per segment (1 where not fitted), and not applied (the caller
-/// rebuilds the components at those lengths); the turns are those fitted with it.
+/// (world frame, protocol order) that are `measured`, keeping every segment's length and
+/// shape; the segments below a limb follow it, and the model's marker positions are
+/// re-evaluated. A limb with fewer than three measured markers is left as placed.
 pub fn fit_limbs(
     model: &mut Canonical,
     canonical: &Canonical,
     target: &[DVec3],
     measured: &[bool],
-    lengths: bool,
-) -> Vec<f64> {
+) {
     let n = model.segments.len();
-    let mut stretch = vec![1.0; n];
     if canonical.segments.len() != n {
-        return stretch;
+        return;
     }
     let mut relative: Vec<Option<DQuat>> = vec![None; n];
-    for root in ROOTS {
-        let Some((limb, theta)) = limb_problem(model, canonical, root, target, measured, lengths)
-        else {
-            continue;
-        };
-        let theta = fit(model, &limb, theta);
+    for (limb, theta) in fitted(model, canonical, target, measured, false) {
         for (k, &s) in limb.segments.iter().enumerate() {
             let v = DVec3::new(theta[3 * k], theta[3 * k + 1], theta[3 * k + 2]);
             relative[s] = Some(limb.rest[k] * DQuat::from_scaled_axis(v));
-            stretch[s] = limb.stretch(&theta, k);
         }
     }
     if relative.iter().all(Option::is_none) {
-        return stretch;
+        return;
     }
     // The turned frames, parents first, everything else following its parent.
     let mut world: Vec<DAffine3> = Vec::with_capacity(n);
@@ -636,7 +628,46 @@ pub fn fit_limbs(
         world.push(w);
     }
     model.set_frames(&world);
+}
+
+/// The stretch along its long axis that each limb segment of `model` asks for when its
+/// length is fitted with the turns ([`LENGTH`], [`SYMMETRY`]), per segment (1 where not
+/// fitted); `model` is left as it is (the caller rebuilds the components at those
+/// lengths, [`super::hierarchy::Placement::stretched`]).
+pub fn limb_stretches(
+    model: &Canonical,
+    canonical: &Canonical,
+    target: &[DVec3],
+    measured: &[bool],
+) -> Vec<f64> {
+    let mut stretch = vec![1.0; model.segments.len()];
+    if canonical.segments.len() != model.segments.len() {
+        return stretch;
+    }
+    for (limb, theta) in fitted(model, canonical, target, measured, true) {
+        for (k, &s) in limb.segments.iter().enumerate() {
+            stretch[s] = limb.stretch(&theta, k);
+        }
+    }
     stretch
+}
+
+/// Every fit problem of `model` (with `lengths`, the limbs' lengths fitted too), solved.
+fn fitted(
+    model: &Canonical,
+    canonical: &Canonical,
+    target: &[DVec3],
+    measured: &[bool],
+    lengths: bool,
+) -> Vec<(Limb, Vec<f64>)> {
+    ROOTS
+        .iter()
+        .filter_map(|root| limb_problem(model, canonical, root, target, measured, lengths))
+        .map(|(limb, theta)| {
+            let theta = fit(model, &limb, theta);
+            (limb, theta)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -702,7 +733,7 @@ mod tests {
             .unwrap();
         target[moved] += DVec3::new(0.0, 0.0, -0.08);
         let mut model = c.clone();
-        fit_limbs(&mut model, c, &target, &vec![true; target.len()], false);
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
         let (worst, id) = model
             .markers
             .iter()
@@ -731,7 +762,7 @@ mod tests {
         pose.flex(c, c.segment("r_humerus").unwrap(), 0.3);
         let (turned, target) = posed_markers(c, &pose);
         let mut model = c.clone();
-        fit_limbs(&mut model, c, &target, &vec![true; target.len()], false);
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
         let (got, want) = (joint_turns(&model, c), joint_turns(&turned, c));
         for name in [
             "l_carpus",
@@ -778,8 +809,8 @@ mod tests {
         long[c.segment("l_hind_cannon").unwrap()] = 1.09;
         long[c.segment("l_hind_p1").unwrap()] = 1.14;
         long[c.segment("r_hind_cannon").unwrap()] = 1.09;
-        let mut model = morphed_model(c, &rest.stretched(c, &long), &[]);
-        let got = fit_limbs(&mut model, c, &target, &vec![true; target.len()], true);
+        let model = morphed_model(c, &rest.stretched(c, &long), &[]);
+        let got = limb_stretches(&model, c, &target, &vec![true; target.len()]);
         for (name, want) in [
             ("l_hind_cannon", 1.0 / 1.09),
             ("l_hind_p1", 1.0 / 1.14),

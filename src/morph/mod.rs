@@ -327,8 +327,8 @@ fn shape_and_fit(
     };
     let target = pose.map_or(shape_from, |(_, target)| target);
     let mut model = build(&placement);
-    let stretch = limbs::fit_limbs(&mut model.clone(), canonical, target, measured, true);
-    limbs::fit_limbs(&mut model, canonical, target, measured, false);
+    let stretch = limbs::limb_stretches(&model, canonical, target, measured);
+    limbs::fit_limbs(&mut model, canonical, target, measured);
     // The limbs' markers ask for other segment lengths than the hierarchy measured (a
     // flexed joint's rules average two turns): the components are built again at those
     // lengths and the limbs turned again, kept where they fit the measured markers clearly
@@ -336,7 +336,7 @@ fn shape_and_fit(
     // hock flexed 70° once put its fetlock 9 cm off).
     if stretch.iter().any(|f| (f - 1.0).abs() > RESTRETCH) {
         let mut stretched = build(&placement.stretched(canonical, &stretch));
-        limbs::fit_limbs(&mut stretched, canonical, target, measured, false);
+        limbs::fit_limbs(&mut stretched, canonical, target, measured);
         let cost = |m: &Canonical| limbs::marker_cost(m, canonical, target, measured);
         if cost(&stretched) < RESTRETCH_GAIN * cost(&model) {
             model = stretched;
