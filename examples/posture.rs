@@ -184,11 +184,19 @@ fn torn_edges_by_place(canonical: &canter::model::Canonical, positions: &[glam::
     let mut count = std::collections::BTreeMap::new();
     for &v in &seen.suspects {
         let zone = canonical.skin.zone[v as usize] as usize;
-        *count
+        let at = canonical.skin.mesh.positions[v as usize];
+        let e = count
             .entry(canonical.zones[zone].name.as_str())
-            .or_insert(0) += 1;
+            .or_insert((0, glam::DVec3::ZERO));
+        e.0 += 1;
+        e.1 += at;
     }
-    for (zone, n) in count {
-        println!("  torn or folded: {n:4} vertices in zone {zone}");
+    // Where on the canonical (its rest pose, metres) each zone's suspects sit, on average.
+    for (zone, (n, sum)) in count {
+        let at = sum / n as f64;
+        println!(
+            "  torn or folded: {n:4} vertices in zone {zone} about ({:.2}, {:.2}, {:.2})",
+            at.x, at.y, at.z
+        );
     }
 }
