@@ -229,21 +229,23 @@ fn synth_records_the_posture_and_the_morph_reports_it() {
         to_rest < 1.0 && to_unposed < 2.5,
         "rest state {to_rest:.2} % from the unposed morph's rest state, {to_unposed:.2} % from the unposed morph"
     );
-    // Standing square: every hoof where the unposed morph's rest state stands it, the
-    // posture gone. (Each leg is plumb, so a hoof's height is its leg's length: the morphs'
-    // fore legs differ by 7-11 mm left to right where the truth's differ by 1.4 mm, the
-    // same in both. Since the canonical's skin covers its hoof bones the hind hooves of
-    // the two stand 5.2 mm apart in height, under 5 mm before.)
+    // Standing square: every hoof at the height the same pony's truth stands it (each leg
+    // plumb, a hoof's height is its leg's length), within 1 % of its body length, and as
+    // far forward as in the unposed morph's rest state, the posture gone. (The unposed
+    // morph's own rest state is no reference for height: its hind hooves stand 2 cm above
+    // the truth's, and a rest state as far off passed against it.)
+    let truth = load("u/truth.glb");
     let hoof = |m: &canter::model::Canonical, n: &str| {
         m.segments[m.segment(n).unwrap()]
             .world_from_segment
             .translation
     };
+    let limit = 0.01 * truth.body_length();
     for n in ["l_fore_p3", "r_fore_p3", "l_hind_p3", "r_hind_p3"] {
-        let (a, b) = (hoof(&rest, n), hoof(&unposed_rest, n));
+        let (a, b, t) = (hoof(&rest, n), hoof(&unposed_rest, n), hoof(&truth, n));
         assert!(
-            (a.y - b.y).abs() < 0.006 && (a.z - b.z).abs() < 0.02,
-            "{n}: {a} posed, {b} unposed"
+            (a.y - t.y).abs() < limit && (a.z - b.z).abs() < 0.02,
+            "{n}: {a} posed, {b} unposed, {t} the truth"
         );
     }
 
