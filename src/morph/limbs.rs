@@ -652,7 +652,8 @@ pub fn limb_stretches(
     stretch
 }
 
-/// Every fit problem of `model` (with `lengths`, the limbs' lengths fitted too), solved.
+/// Every fit problem of `model`, solved; with `lengths`, only those whose lengths are
+/// fitted (the limbs, not the neck), their lengths with their turns.
 fn fitted(
     model: &Canonical,
     canonical: &Canonical,
@@ -663,6 +664,7 @@ fn fitted(
     ROOTS
         .iter()
         .filter_map(|root| limb_problem(model, canonical, root, target, measured, lengths))
+        .filter(|(limb, _)| limb.lengths == lengths)
         .map(|(limb, theta)| {
             let theta = fit(model, &limb, theta);
             (limb, theta)
