@@ -3,9 +3,11 @@
 //! 89 markers (1 mm noise) and compared with its truth: marker r.m.s., joint angle error,
 //! skin distance both ways, skin quality and flags.
 //!
-//! `cargo run --release --example posture [-- --random N] [-- --preset P] [-- --moved]`
-//! (`--moved`: each target again with one marker moved 8 cm, and
-//! whether it is flagged)
+//! `cargo run --release --example posture [-- --random N] [-- --preset P] [-- --moved]
+//! [-- --smoothing L] [-- --debug]` (`--moved`: each target again with one marker moved
+//! 8 cm, and whether it is flagged; `--smoothing`: the skin interpolants' smoothing,
+//! `SkinOptions::smoothing`; `--debug`: the worst joints, lengths, leave-one-out residuals
+//! and where the skin tears)
 
 use canter::morph::skin::{SkinOptions, SkinRbf};
 use canter::morph::skin_quality::{SkinCheck, TEAR_RATIO};
@@ -28,7 +30,14 @@ fn main() -> anyhow::Result<()> {
     let spec = canter::spec::Spec::load(std::path::Path::new(&format!("{root}/canonical/horse")))?;
     let resolved = spec.resolve()?;
     let source = SkinSource::new(&resolved, &spec.creature.skin);
-    let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical))?;
+    let smoothing: f64 = value("--smoothing").map_or(Ok(0.0), |v| v.parse())?;
+    let rbf = SkinRbf::new(
+        &canonical,
+        SkinOptions {
+            smoothing,
+            ..SkinOptions::paper(&canonical)
+        },
+    )?;
     let presets = [Preset::Riding, Preset::Pony, Preset::Draft, Preset::Random];
     let mut cases: Vec<(String, Posture, Preset, u64)> = NAMES
         .iter()
@@ -120,6 +129,22 @@ fn main() -> anyhow::Result<()> {
             );
             for r in run.report.markers.iter().filter(|r| r.residual_m > 0.02) {
                 println!("  marker {:24} {:.1} cm", r.id, r.residual_m * 100.0);
+            }
+            let mut loo: Vec<(f64, &str)> = run
+                .report
+                .markers
+                .iter()
+                .filter_map(|r| r.loo_residual_m.map(|l| (l, r.id.as_str())))
+                .collect();
+            loo.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let worst: Vec<String> = loo
+                .iter()
+                .take(4)
+                .map(|(l, id)| format!("{id} {:.1} cm", l * 100.0))
+                .collect();
+            println!("  leave-one-out worst: {}", worst.join(", "));
+            for r in run.report.markers.iter().filter(|r| r.flagged) {
+                println!("  flagged {}: {}", r.id, r.reason.as_deref().unwrap_or(""));
             }
             torn_edges_by_place(&canonical, &run.morph.model.skin.mesh.positions);
         }

@@ -98,6 +98,7 @@ impl MorphArgs {
             kernel,
             affine: !self.no_affine,
             include_markers: self.include_markers,
+            smoothing: 0.0,
         })
     }
 }

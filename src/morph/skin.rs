@@ -22,6 +22,12 @@ pub struct SkinOptions {
     /// Whether the marker vertices join the feature points, pinned to the measured
     /// markers (§5.1: better when the markers are accurate, worse when one is off).
     pub include_markers: bool,
+    /// How far each feature point on a muscle or tissue may let the skin pass beside it,
+    /// as a fraction of the kernel's value at 0 ([`RbfSystem::smoothing`]); 0 (the paper's
+    /// choice) interpolates exactly (§4). Feature points on bone and markers pinned by
+    /// `include_markers` are always met exactly: the skin over bone that passes beside it
+    /// lets the bone show through. At rest every displacement is 0, whatever the smoothing.
+    pub smoothing: f64,
 }
 
 /// Half-width of the band over which two zones' interpolants are blended across their
@@ -89,12 +95,13 @@ pub const PAPER_SHAPE: f64 = 50.0 / 300.0;
 
 impl SkinOptions {
     /// The paper's choice for `canonical`: soliton kernel, s = body length / 6, affine
-    /// part, markers not in the feature set.
+    /// part, markers not in the feature set, every feature point met exactly.
     pub fn paper(canonical: &Canonical) -> SkinOptions {
         SkinOptions {
             kernel: Kernel::Soliton(PAPER_SHAPE * canonical.body_length()),
             affine: true,
             include_markers: false,
+            smoothing: 0.0,
         }
     }
 }
@@ -279,12 +286,22 @@ impl SkinRbf {
                     }
                 }
                 let pts: Vec<DVec3> = centres.iter().map(position).collect();
-                let system =
-                    RbfSystem::new(&pts, options.kernel, options.affine).map_err(|source| {
-                        SkinError::Zone {
-                            zone: canonical.zones[z].name.clone(),
-                            source,
-                        }
+                let smoothing: Vec<f64> = centres
+                    .iter()
+                    .map(|c| match c {
+                        // Bone is firm: the skin over it is met exactly, or it shows
+                        // through (the canonical's walk put the radius 7.3 mm out).
+                        Centre::Feature(f) => match canonical.features[*f].anchor {
+                            crate::model::Anchor::Bone { .. } => 0.0,
+                            _ => options.smoothing,
+                        },
+                        Centre::Marker(_) => 0.0,
+                    })
+                    .collect();
+                let system = RbfSystem::smoothing(&pts, options.kernel, options.affine, &smoothing)
+                    .map_err(|source| SkinError::Zone {
+                        zone: canonical.zones[z].name.clone(),
+                        source,
                     })?;
                 Ok(ZoneRbf {
                     zone: z,

@@ -60,6 +60,12 @@ pub enum RbfError {
         /// Its index.
         index: usize,
     },
+    /// A smoothing weight is negative or not finite.
+    #[error("the smoothing of centre {index} is negative or not finite")]
+    BadSmoothing {
+        /// Its index.
+        index: usize,
+    },
     /// The number of values does not match the number of centres.
     #[error("{values} values for {centres} centres")]
     Mismatch {
@@ -152,7 +158,25 @@ impl RbfSystem {
     /// Factorises the system on `centres` for `kernel`, with the affine part L when
     /// `affine` (§4 equation 2's side conditions).
     pub fn new(centres: &[DVec3], kernel: Kernel, affine: bool) -> Result<RbfSystem, RbfError> {
+        RbfSystem::smoothing(centres, kernel, affine, &[])
+    }
+
+    /// [`RbfSystem::new`] for a smoothing interpolant: `smoothing[i]` (a fraction of the
+    /// kernel's value at 0; missing entries 0) is added to centre i's diagonal, so the
+    /// interpolant passes near centre i instead of through it, by less the more its
+    /// neighbours agree with it (Tikhonov's regularisation, the smoothing spline of Wahba,
+    /// "Spline models for observational data", 1990, §1.3). Centres close together whose
+    /// values differ much no longer force a steep, overshooting interpolant between them.
+    pub fn smoothing(
+        centres: &[DVec3],
+        kernel: Kernel,
+        affine: bool,
+        smoothing: &[f64],
+    ) -> Result<RbfSystem, RbfError> {
         let n = centres.len();
+        if let Some(index) = smoothing.iter().position(|l| !l.is_finite() || *l < 0.0) {
+            return Err(RbfError::BadSmoothing { index });
+        }
         let need = if affine { 4 } else { 1 };
         if n < need {
             return Err(RbfError::TooFewCentres { got: n, need });
@@ -162,7 +186,11 @@ impl RbfSystem {
         }
         check_duplicates(centres)?;
         let frame = PolyFrame::of(centres);
-        let k = kernel_matrix(centres, kernel);
+        let mut k = kernel_matrix(centres, kernel);
+        let unit = kernel.eval(0.0).abs();
+        for (i, l) in smoothing.iter().enumerate().take(n) {
+            k[(i, i)] += l * unit;
+        }
         let p = Mat::<f64>::from_fn(n, 4, |i, j| poly(frame.map(centres[i]), j));
         if affine {
             check_rank(&p)?;

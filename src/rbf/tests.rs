@@ -243,3 +243,65 @@ fn single_precision_is_within_its_bound_of_double() {
         assert!(worst > 0.0, "{k:?}");
     }
 }
+
+/// A strip of skin-like centres 2 cm apart along x, every one still but one in the middle
+/// pushed 3 cm along it, past its still neighbour (the point of the elbow swinging back
+/// into the chest's skin behind it): the exact interpolant must pass through both and
+/// fold the strip over; the smoothing one spreads the push and keeps the strip's order.
+#[test]
+fn smoothing_spreads_a_pull_between_close_centres_instead_of_folding_the_strip() {
+    // The strip, and four still centres off it for the affine part.
+    let centres: Vec<DVec3> = (0..41)
+        .map(|i| DVec3::new(-0.4 + 0.02 * i as f64, 0.0, 0.0))
+        .chain([DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z].map(|d| d * 0.3))
+        .collect();
+    let values: Vec<DVec3> = (0..45)
+        .map(|i| match i {
+            20 => DVec3::new(0.03, 0.0, 0.0),
+            _ => DVec3::ZERO,
+        })
+        .collect();
+    let kernel = Kernel::Soliton(0.27);
+    // How the strip's points along its axis end up: the smallest step between
+    // neighbours, negative where the order reverses (a fold).
+    let smallest_step = |r: &Rbf| {
+        let xs: Vec<f64> = (0..=800)
+            .map(|k| {
+                let p = DVec3::new(-0.4 + 0.001 * k as f64, 0.0, 0.0);
+                p.x + r.at(p).x
+            })
+            .collect();
+        xs.windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(f64::INFINITY, f64::min)
+            / 0.001
+    };
+    let exact = RbfSystem::new(&centres, kernel, true)
+        .and_then(|s| s.solve(&values))
+        .expect("exact");
+    let none = RbfSystem::smoothing(&centres, kernel, true, &[0.0; 45])
+        .and_then(|s| s.solve(&values))
+        .expect("no smoothing");
+    assert_eq!(
+        exact.at(DVec3::new(0.013, 0.0, 0.0)),
+        none.at(DVec3::new(0.013, 0.0, 0.0))
+    );
+    let smooth = RbfSystem::smoothing(&centres, kernel, true, &[0.1; 45])
+        .and_then(|s| s.solve(&values))
+        .expect("smoothing");
+    let (e, s) = (smallest_step(&exact), smallest_step(&smooth));
+    assert!(
+        e < 0.0,
+        "the exact interpolant folds the strip: smallest step {e}"
+    );
+    assert!(
+        s > 0.3,
+        "the smoothing interpolant keeps it in order: smallest step {s}"
+    );
+    // Away from the pull the strip still stands where it was.
+    assert!(smooth.at(DVec3::new(-0.35, 0.0, 0.0)).length() < 2e-3);
+    assert!(matches!(
+        RbfSystem::smoothing(&centres, kernel, true, &[-0.1]),
+        Err(RbfError::BadSmoothing { index: 0 })
+    ));
+}
