@@ -149,9 +149,8 @@ fn every_kernel_and_no_affine_part_give_a_finite_skin() {
         ("gaussian", bl / 25.0),
     ] {
         for affine in [true, false] {
-            let kernel = canter::rbf::Kernel::named(name, shape).expect("kernel");
             let o = SkinOptions {
-                kernel,
+                kernel: canter::rbf::Kernel::named(name, shape).expect("kernel"),
                 affine,
                 include_markers: false,
                 smoothing: 0.0,

@@ -549,6 +549,54 @@ pub fn seam_stats(rest: &SkinMesh, morphed: &[DVec3]) -> SeamStats {
 mod seam_tests {
     use super::*;
 
+    /// Smoothing lets the skin pass beside the soft tissue's and muscles' feature points,
+    /// never beside the bone's: smoothed over bone, the radius stood 7.3 mm out of the
+    /// canonical's walking skin.
+    #[test]
+    fn smoothing_spares_the_feature_points_on_bone() {
+        let c = crate::glb::test_canonical();
+        let rest = &c.skin.mesh.positions;
+        let at_rest: Vec<DVec3> = c.features.iter().map(|f| rest[f.vertex as usize]).collect();
+        // Every feature point moved its own way, up to 3 cm.
+        let moved: Vec<DVec3> = at_rest
+            .iter()
+            .map(|p| {
+                *p + 0.03 * DVec3::new((p.x * 40.0).sin(), (p.z * 37.0).cos(), (p.y * 31.0).sin())
+            })
+            .collect();
+        let t = Targets {
+            features: moved.clone(),
+            markers: c.markers.iter().map(|m| m.position).collect(),
+        };
+        let miss = |smoothing: f64, bone: bool| {
+            let rbf = SkinRbf::new(
+                c,
+                SkinOptions {
+                    smoothing,
+                    ..SkinOptions::paper(c)
+                },
+            )
+            .expect("rbf");
+            let skin = rbf.morph(&t).expect("morph");
+            c.features
+                .iter()
+                .zip(&moved)
+                .filter(|(f, _)| matches!(f.anchor, crate::model::Anchor::Bone { .. }) == bone)
+                .map(|(f, q)| skin[f.vertex as usize].distance(*q))
+                .fold(0.0, f64::max)
+        };
+        assert!(miss(0.0, false) < 1e-4 && miss(0.0, true) < 1e-4);
+        assert!(
+            miss(0.1, true) < 1e-4,
+            "a bone's feature point missed by {} m",
+            miss(0.1, true)
+        );
+        assert!(
+            miss(0.1, false) > 1e-3,
+            "the soft feature points were not smoothed"
+        );
+    }
+
     #[test]
     fn seam_shares_add_up_to_one_and_meet_halfway() {
         let c = crate::glb::test_canonical();

@@ -249,7 +249,7 @@ fn single_precision_is_within_its_bound_of_double() {
 /// into the chest's skin behind it): the exact interpolant must pass through both and
 /// fold the strip over; the smoothing one spreads the push and keeps the strip's order.
 #[test]
-fn smoothing_spreads_a_pull_between_close_centres_instead_of_folding_the_strip() {
+fn smoothing_spreads_a_push_between_close_centres_instead_of_folding_the_strip() {
     // The strip, and four still centres off it for the affine part.
     let centres: Vec<DVec3> = (0..41)
         .map(|i| DVec3::new(-0.4 + 0.02 * i as f64, 0.0, 0.0))
