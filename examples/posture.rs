@@ -4,11 +4,12 @@
 //! skin distance both ways, skin quality and flags.
 //!
 //! `cargo run --release --example posture [-- --random N] [-- --only NAME] [-- --preset P]
-//! [-- --seed N] [-- --coarse F] [-- --moved] [-- --smoothing L] [-- --debug]` (`--only`:
+//! [-- --seed N] [-- --coarse F] [-- --moved] [-- --smoothing L] [-- --noise MM] [-- --debug]` (`--only`:
 //! the cases whose name starts so; `--preset`, `--seed`: every case's instead of its own;
 //! `--coarse`: the truth's skin on a grid F times the spec's, as tests/posture.rs builds
 //! it; `--moved`: each target again with one marker moved 8 cm, and whether it is
 //! flagged; `--smoothing`: the skin interpolants' smoothing, `SkinOptions::smoothing`;
+//! `--noise`: the markers' noise in mm (1 unless given);
 //! `--debug`: the worst joints, lengths, leave-one-out residuals and where the skin tears)
 
 use canter::morph::skin::{SkinOptions, SkinRbf};
@@ -38,6 +39,7 @@ fn main() -> anyhow::Result<()> {
         .transpose()?;
     let seed_override: Option<u64> = value("--seed").map(|v| v.parse()).transpose()?;
     let smoothing: f64 = value("--smoothing").map_or(Ok(0.0), |v| v.parse())?;
+    let noise_mm: f64 = value("--noise").map_or(Ok(1.0), |v| v.parse())?;
     let rbf = SkinRbf::new(
         &canonical,
         SkinOptions {
@@ -75,7 +77,7 @@ fn main() -> anyhow::Result<()> {
         let o = SynthOptions {
             preset: preset_override.unwrap_or(preset),
             seed: seed_override.unwrap_or(seed),
-            noise: 1e-3,
+            noise: noise_mm * 1e-3,
             scale: 1.0,
         };
         let preset = o.preset;

@@ -248,50 +248,110 @@ fn the_file_plays_the_walk_canter_computed() {
 
 /// What a viewer shows of the walk with every layer on is the skin: no bone, muscle or
 /// tissue vertex, nor a point of their faces near the skin, more than 5 mm outside the
-/// posed skin in any frame of the canonical's walk, of a morph of each preset at its own
-/// proportions, or of a horse measured in another posture (`synth --pose random`). The
-/// skin is pushed out over what reaches it (`geometry::cover`); before, the canonical's
-/// walk reached 36.4 mm (the belly tissue) and the demo pony's 35.4 mm (the barrel).
-#[test]
-fn nothing_pokes_through_the_skin_in_any_frame_of_any_walk() {
-    let tmp = tempdir();
-    // Each model with the frame rate it walks at.
-    let mut models = vec![(
-        "canonical".to_string(),
-        root().join("canonical/horse.glb"),
-        "30",
-    )];
-    for preset in ["pony", "riding", "draft"] {
-        let dir = tmp.path().join(preset);
-        std::fs::create_dir_all(&dir).expect("dir");
-        let o = canter(
-            &dir,
-            &["synth", "--preset", preset, "--seed", "5", "--out", "t"],
-        );
-        assert!(o.status.success(), "synth {preset}: {}", stderr(&o));
-        let o = canter(&dir, &["morph", "--markers", "t/markers.csv", "--out", "m"]);
-        assert!(o.status.success(), "morph {preset}: {}", stderr(&o));
-        models.push((preset.to_string(), dir.join("m/morphed.glb"), "30"));
-    }
-    // A horse that did not stand like the canonical when it was measured (head turned,
-    // a leg rested), morphed from its markers: its rest state walks.
-    let dir = tmp.path().join("posed");
-    std::fs::create_dir_all(&dir).expect("dir");
+/// posed skin in any frame of `model`'s walk at `fps`, and no frame torn more than 3 edges.
+/// The skin is pushed out over what reaches it (`geometry::cover`); before, the
+/// canonical's walk reached 36.4 mm (the belly tissue) and the demo pony's 35.4 mm (the
+/// barrel). One test per model, so that the harness walks them side by side.
+fn walks_with_nothing_through_its_skin(name: &str, model: &Path, fps: &str, dir: &Path) {
     let o = canter(
-        &dir,
+        dir,
+        &[
+            "animate",
+            model.to_str().expect("utf8"),
+            "--cycles",
+            "1",
+            "--fps",
+            fps,
+            "--out",
+            "walk.glb",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "animate {name}: {}", stderr(&o));
+    let s: Value = serde_json::from_str(&stdout(&o)).expect("animate --json");
+    let c = &s["components_outside_mm"];
+    let max = c["max"].as_f64().expect("max");
+    eprintln!(
+        "components outside {name}'s walking skin: {max:.1} mm ({})",
+        c["component"]
+    );
+    assert_eq!(c["vertices_beyond_limit"].as_u64(), Some(0), "{name}: {c}");
+    assert!(max <= 5.0, "{name}: {c}");
+    // The push does not tear the skin: every frame as whole as before it.
+    let q = &s["skin_quality"];
+    assert!(
+        q["torn_edges"].as_u64().is_some_and(|n| n <= 3),
+        "{name}: {q}"
+    );
+}
+
+/// A preset's synthetic horse (seed 5) morphed from its markers, and its walk.
+fn preset_walks_with_nothing_through_its_skin(preset: &str) {
+    let tmp = tempdir();
+    let o = canter(
+        tmp.path(),
+        &["synth", "--preset", preset, "--seed", "5", "--out", "t"],
+    );
+    assert!(o.status.success(), "synth {preset}: {}", stderr(&o));
+    let o = canter(
+        tmp.path(),
+        &["morph", "--markers", "t/markers.csv", "--out", "m"],
+    );
+    assert!(o.status.success(), "morph {preset}: {}", stderr(&o));
+    let model = tmp.path().join("m/morphed.glb");
+    walks_with_nothing_through_its_skin(preset, &model, "30", tmp.path());
+}
+
+#[test]
+fn nothing_pokes_through_the_canonicals_walking_skin() {
+    let tmp = tempdir();
+    let model = root().join("canonical/horse.glb");
+    walks_with_nothing_through_its_skin("canonical", &model, "30", tmp.path());
+}
+
+#[test]
+fn nothing_pokes_through_a_morphed_ponys_walking_skin() {
+    preset_walks_with_nothing_through_its_skin("pony");
+}
+
+#[test]
+fn nothing_pokes_through_a_morphed_riding_horses_walking_skin() {
+    preset_walks_with_nothing_through_its_skin("riding");
+}
+
+#[test]
+fn nothing_pokes_through_a_morphed_draft_horses_walking_skin() {
+    preset_walks_with_nothing_through_its_skin("draft");
+}
+
+/// A horse that did not stand like the canonical when it was measured (head turned, a leg
+/// rested), morphed from its markers: its rest state walks.
+#[test]
+fn nothing_pokes_through_the_walking_skin_of_a_horse_measured_in_another_posture() {
+    let tmp = tempdir();
+    let o = canter(
+        tmp.path(),
         &["synth", "--pose", "random", "--seed", "11", "--out", "t"],
     );
     assert!(o.status.success(), "synth posed: {}", stderr(&o));
-    let o = canter(&dir, &["morph", "--markers", "t/markers.csv", "--out", "m"]);
+    let o = canter(
+        tmp.path(),
+        &["morph", "--markers", "t/markers.csv", "--out", "m"],
+    );
     assert!(o.status.success(), "morph posed: {}", stderr(&o));
     // At half the frame rate, to keep the suite's time: every other frame of the same
     // stride (0.2 mm; at 30 fps, by hand, 2.5 mm: the hind digital extensor in a frame
     // this skips).
-    models.push(("posed".to_string(), dir.join("m/morphed.glb"), "15"));
-    // The demo's tape pony: with the skin meeting every feature point exactly its chest
-    // folded over the fifth rib behind the swung right fore (7.0 mm through in frame 8 of
-    // 27; at 15 fps no frame falls on it).
-    let dir = tmp.path().join("tape");
+    let model = tmp.path().join("m/morphed.glb");
+    walks_with_nothing_through_its_skin("posed", &model, "15", tmp.path());
+}
+
+/// The demo's tape pony: with the skin meeting every feature point exactly its chest
+/// folded over the fifth rib behind the swung right fore (7.0 mm through in frame 8 of 27;
+/// at 15 fps no frame falls on it).
+#[test]
+fn nothing_pokes_through_the_demo_tape_ponys_walking_skin() {
+    let tmp = tempdir();
     let sheet = root().join("protocols/examples/pony-tape.csv");
     let o = canter(
         tmp.path(),
@@ -304,38 +364,8 @@ fn nothing_pokes_through_the_skin_in_any_frame_of_any_walk() {
         ],
     );
     assert!(o.status.success(), "morph tape: {}", stderr(&o));
-    models.push(("tape pony".to_string(), dir.join("morphed.glb"), "30"));
-    let mut worst = Vec::new();
-    for (name, model, fps) in &models {
-        let o = canter(
-            tmp.path(),
-            &[
-                "animate",
-                model.to_str().expect("utf8"),
-                "--cycles",
-                "1",
-                "--fps",
-                fps,
-                "--out",
-                &format!("{}-walk.glb", name.replace(' ', "-")),
-                "--json",
-            ],
-        );
-        assert!(o.status.success(), "animate {name}: {}", stderr(&o));
-        let s: Value = serde_json::from_str(&stdout(&o)).expect("animate --json");
-        let c = &s["components_outside_mm"];
-        let max = c["max"].as_f64().expect("max");
-        worst.push(format!("{name} {max:.1} mm ({})", c["component"]));
-        assert_eq!(c["vertices_beyond_limit"].as_u64(), Some(0), "{name}: {c}");
-        assert!(max <= 5.0, "{name}: {c}");
-        // The push does not tear the skin: every frame as whole as before it.
-        let q = &s["skin_quality"];
-        assert!(
-            q["torn_edges"].as_u64().is_some_and(|n| n <= 3),
-            "{name}: {q}"
-        );
-    }
-    eprintln!("components outside the walking skin: {}", worst.join(", "));
+    let model = tmp.path().join("tape/morphed.glb");
+    walks_with_nothing_through_its_skin("tape pony", &model, "30", tmp.path());
 }
 
 /// A viewer's lighter file: `--layers skin` leaves the components and markers out of a
