@@ -52,6 +52,15 @@ const ROBUST: f64 = 0.03;
 /// and the cannon 11° the other on a horse standing square.
 const COUPLED: f64 = 0.05;
 
+/// Weight of the prior that holds each cervical joint's turn near its parent's, metres of
+/// marker residual per radian of difference (5° apart cost as much as 9 mm of misfit).
+/// The neck's markers are left-right pairs (atlas wings, C3, C6), which cannot see a
+/// flexion about the line between them, so without it the links between zig-zagged 4-6°
+/// each way on a target whose neck did not move; a neck bends, lowers and turns over
+/// several joints in one sense (horse-anatomy §1.4). C7's turn on T1, where a lowered
+/// neck bends most, is not held to C6's.
+const NECK_SMOOTH: f64 = 0.1;
+
 /// The middle carpal joint's flexion as a share of the antebrachiocarpal's: most of the
 /// knee's flexion is in those two, about two thirds in the first (horse-anatomy §1.2).
 /// The walk (`anim::gait`) and the knee-flexed target posture split the knee this way.
@@ -147,6 +156,9 @@ struct Limb {
     /// With `lengths`: each segment and its twin (indices in `segments`), and the log of
     /// their placed lengths' ratio, which [`SYMMETRY`] holds toward 0 with the stretches.
     twins: Vec<(usize, usize, f64)>,
+    /// Each neck vertebra and its parent vertebra (indices in `segments`), whose turns
+    /// [`NECK_SMOOTH`] holds together.
+    smooth: Vec<(usize, usize)>,
 }
 
 impl Limb {
@@ -256,6 +268,9 @@ fn residuals(model: &Canonical, limb: &Limb, theta: &[f64], world: &mut [DAffine
                 .map(|&(a, b, d)| SYMMETRY * (d + theta[3 * n + a] - theta[3 * n + b])),
         );
     }
+    for &(k, p) in &limb.smooth {
+        r.extend((0..3).map(|c| NECK_SMOOTH * (theta[3 * k + c] - theta[3 * p + c])));
+    }
     r
 }
 
@@ -342,6 +357,19 @@ fn jacobian(
         for (t, &(a, b, _)) in limb.twins.iter().enumerate() {
             jac[(prior + 4 * n + t, 3 * n + a)] = SYMMETRY;
             jac[(prior + 4 * n + t, 3 * n + b)] = -SYMMETRY;
+        }
+    }
+    let smooth = prior
+        + 3 * n
+        + if limb.lengths {
+            n + limb.twins.len()
+        } else {
+            0
+        };
+    for (t, &(k, p)) in limb.smooth.iter().enumerate() {
+        for c in 0..3 {
+            jac[(smooth + 3 * t + c, 3 * k + c)] = NECK_SMOOTH;
+            jac[(smooth + 3 * t + c, 3 * p + c)] = -NECK_SMOOTH;
         }
     }
     jac
@@ -572,6 +600,18 @@ fn limb_problem(
     } else {
         Vec::new()
     };
+    let vertebra = |k: usize| {
+        let name = model.segments[segments[k]].name.as_bytes();
+        name.len() == 2 && name[0] == b'c' && name[1].is_ascii_digit()
+    };
+    let smooth = if neck {
+        (0..segments.len())
+            .filter_map(|k| Some((k, parent[k]?)))
+            .filter(|&(k, p)| vertebra(k) && vertebra(p))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let mut theta: Vec<f64> = placed.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
     if lengths {
         theta.resize(4 * segments.len(), 0.0);
@@ -586,6 +626,7 @@ fn limb_problem(
         robust: robust(model, canonical),
         lengths,
         twins,
+        smooth,
     };
     Some((limb, theta))
 }
@@ -721,6 +762,48 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_neck_shorter_than_the_canonicals_bends_its_links_in_one_sense() {
+        // The canonical standing with a neck and head 1 % shorter: every marker on them
+        // drawn toward C7's joint. The links keep the canonical's lengths, so the chain
+        // must bend to meet its markers; they only measure the vertebrae's positions, and
+        // without NECK_SMOOTH it folded like an accordion, 5.6° one way at C5 and 5.5° the
+        // other at C4.
+        let c = crate::glb::test_canonical();
+        let base = c.segments[c.segment("c7").unwrap()]
+            .world_from_segment
+            .translation;
+        let neck: Vec<usize> = ["c6", "c5", "c4", "c3", "c2", "c1", "skull", "mandible"]
+            .iter()
+            .filter_map(|n| c.segment(n))
+            .collect();
+        let target: Vec<DVec3> = c
+            .markers
+            .iter()
+            .map(|m| match carrier(c, &m.anchor, m.position) {
+                Some(s) if neck.contains(&s) => base + (m.position - base) * 0.99,
+                _ => m.position,
+            })
+            .collect();
+        let mut model = c.clone();
+        fit_limbs(&mut model, c, &target, &vec![true; target.len()]);
+        let turns = joint_turns(&model, c);
+        let flex: Vec<(&str, f64)> = ["c6", "c5", "c4", "c3", "c2", "c1"]
+            .into_iter()
+            .map(|n| {
+                let q = turns[c.segment(n).unwrap()];
+                (n, q.to_scaled_axis().x.to_degrees())
+            })
+            .collect();
+        for w in flex.windows(2) {
+            let ((a, fa), (b, fb)) = (w[0], w[1]);
+            assert!(
+                fa * fb >= 0.0 || fa.abs().min(fb.abs()) < 1.0,
+                "{a} {fa:.1}° and {b} {fb:.1}°: the neck zig-zags"
+            );
         }
     }
 
