@@ -90,6 +90,23 @@ fn skin(c: &mut Criterion) {
     g.bench_function("leave_one_out_report", |b| {
         b.iter(|| report::marker_fits(&canonical, &rbf, &full, Flagging::default()))
     });
+    // The same with the morph's default smoothing (`SkinOptions::morph`), side by side.
+    let smoothed = SkinRbf::new(&canonical, SkinOptions::morph(&canonical)).expect("rbf");
+    g.bench_function("factorise_zones_smoothed", |b| {
+        b.iter(|| SkinRbf::new(&canonical, SkinOptions::morph(&canonical)).expect("rbf"))
+    });
+    g.bench_function("full_morph_smoothed", |b| {
+        b.iter(|| {
+            let mut m = canter::morph::from_markers(&canonical, &markers).expect("morph");
+            canter::morph::morph_skin(&smoothed, &mut m).expect("skin");
+            m
+        })
+    });
+    let mut full = components.clone();
+    canter::morph::morph_skin(&smoothed, &mut full).expect("skin");
+    g.bench_function("leave_one_out_report_smoothed", |b| {
+        b.iter(|| report::marker_fits(&canonical, &smoothed, &full, Flagging::default()))
+    });
     g.finish();
 
     // The dense solve of the largest zone (barrel, 895 centres): faer's Cholesky with

@@ -8,7 +8,8 @@
 //! the cases whose name starts so; `--preset`, `--seed`: every case's instead of its own;
 //! `--coarse`: the truth's skin on a grid F times the spec's, as tests/posture.rs builds
 //! it; `--moved`: each target again with one marker moved 8 cm, and whether it is
-//! flagged; `--smoothing`: the skin interpolants' smoothing, `SkinOptions::smoothing`;
+//! flagged; `--smoothing`: the skin interpolants' smoothing, `SkinOptions::smoothing`
+//! (the morph's default, `MORPH_SMOOTHING`, unless given);
 //! `--noise`: the markers' noise in mm (1 unless given);
 //! `--debug`: the worst joints, lengths, leave-one-out residuals and where the skin tears)
 
@@ -38,7 +39,8 @@ fn main() -> anyhow::Result<()> {
         .map(|v| v.parse().map_err(anyhow::Error::msg))
         .transpose()?;
     let seed_override: Option<u64> = value("--seed").map(|v| v.parse()).transpose()?;
-    let smoothing: f64 = value("--smoothing").map_or(Ok(0.0), |v| v.parse())?;
+    let smoothing: f64 =
+        value("--smoothing").map_or(Ok(canter::morph::skin::MORPH_SMOOTHING), |v| v.parse())?;
     let noise_mm: f64 = value("--noise").map_or(Ok(1.0), |v| v.parse())?;
     let rbf = SkinRbf::new(
         &canonical,

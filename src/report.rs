@@ -635,6 +635,10 @@ pub struct SkinSettings {
     pub affine: bool,
     /// Whether the markers were in the feature set.
     pub include_markers: bool,
+    /// How much the soft tissue's and muscles' feature points were smoothed (0: met
+    /// exactly, the paper's way); absent in reports written before it was recorded.
+    #[serde(default)]
+    pub smoothing: f64,
 }
 
 /// A synthetic target's truth against the morph.
@@ -816,7 +820,7 @@ impl MorphReport {
         }
         let _ = writeln!(
             s,
-            "skin: {} kernel, s = {:.3} m, {}, markers {}in the feature set",
+            "skin: {} kernel, s = {:.3} m, {}, markers {}in the feature set, {}",
             self.skin.kernel,
             self.skin.shape_m,
             if self.skin.affine {
@@ -828,6 +832,11 @@ impl MorphReport {
                 ""
             } else {
                 "not "
+            },
+            if self.skin.smoothing > 0.0 {
+                format!("soft tissue smoothed by {}", self.skin.smoothing)
+            } else {
+                "every feature point met exactly".to_string()
             }
         );
         let t = &self.timings_ms;
@@ -1144,6 +1153,7 @@ pub fn morph_input_to(
             shape_m: o.kernel.shape(),
             affine: o.affine,
             include_markers: o.include_markers,
+            smoothing: o.smoothing,
         },
         scales: m.scales.clone(),
         markers,

@@ -122,7 +122,7 @@ impl Worker {
         let (jobs, inbox) = channel::<Job>();
         let (outbox, results) = channel::<Outcome>();
         let handle = std::thread::spawn(move || {
-            let rbf = SkinRbf::new(&canonical, SkinOptions::paper(&canonical));
+            let rbf = SkinRbf::new(&canonical, SkinOptions::morph(&canonical));
             while let Ok(first) = inbox.recv() {
                 // Only the newest points matter, but every request for the outputs is run
                 // (it carries the session it is to be written for).

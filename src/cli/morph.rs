@@ -50,6 +50,10 @@ pub struct MorphArgs {
     /// markers, worse with a misplaced one).
     #[arg(long)]
     pub include_markers: bool,
+    /// How much the skin smooths the soft tissue's and muscles' feature points, 0 (the
+    /// paper's exact interpolation) to 1.
+    #[arg(long, default_value_t = crate::morph::skin::MORPH_SMOOTHING)]
+    pub smoothing: f64,
     /// Reflect the markers (x negated) before the morph: for a digitizer whose frame is
     /// left-handed, which the morph refuses as a mirror image.
     #[arg(long, requires = "markers")]
@@ -74,6 +78,7 @@ impl MorphArgs {
             rbf_shape: 50.0,
             no_affine: false,
             include_markers: false,
+            smoothing: crate::morph::skin::MORPH_SMOOTHING,
             mirror: false,
             swap_sides: false,
         }
@@ -94,11 +99,16 @@ impl MorphArgs {
                 crate::rbf::KERNEL_NAMES.join(", ")
             )
         })?;
+        anyhow::ensure!(
+            self.smoothing.is_finite() && (0.0..=1.0).contains(&self.smoothing),
+            "--smoothing {}: give a fraction between 0 (exact) and 1",
+            self.smoothing
+        );
         Ok(SkinOptions {
             kernel,
             affine: !self.no_affine,
             include_markers: self.include_markers,
-            smoothing: 0.0,
+            smoothing: self.smoothing,
         })
     }
 }

@@ -217,7 +217,7 @@ pub fn normalised(
     if model.skin.mesh.positions.is_empty() {
         return Err(AnimateError::NoSkin);
     }
-    let rbf = SkinRbf::new(canonical, SkinOptions::paper(canonical))?;
+    let rbf = SkinRbf::new(canonical, SkinOptions::morph(canonical))?;
     let (mut rested, mut change) = crate::anim::rest::normalise(model, canonical, &rbf)?;
     // The walk pushes each frame's skin out only as far as a pose brings the components
     // through; where they stand through at rest (the ribs of a tape pony read from an

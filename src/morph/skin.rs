@@ -93,6 +93,12 @@ pub fn seam_shares(skin: &SkinMesh, band: f64) -> Vec<Vec<(usize, f64)>> {
 /// The paper's shape: s = 50 for a horse 300 units long (§4), as a fraction of body length.
 pub const PAPER_SHAPE: f64 = 50.0 / 300.0;
 
+/// How much a morph smooths the soft tissue's and muscles' feature points
+/// ([`SkinOptions::smoothing`]): against the paper's exact interpolation it lowers the
+/// posture table's marker r.m.s. in every posture and its torn edges and new folds by a
+/// third to a half (docs/morph.md, "A smoothed skin by default").
+pub const MORPH_SMOOTHING: f64 = 0.2;
+
 impl SkinOptions {
     /// The paper's choice for `canonical`: soliton kernel, s = body length / 6, affine
     /// part, markers not in the feature set, every feature point met exactly.
@@ -102,6 +108,15 @@ impl SkinOptions {
             affine: true,
             include_markers: false,
             smoothing: 0.0,
+        }
+    }
+
+    /// canter's choice for a morph of `canonical`: the paper's, with the soft tissue's and
+    /// muscles' feature points smoothed by [`MORPH_SMOOTHING`].
+    pub fn morph(canonical: &Canonical) -> SkinOptions {
+        SkinOptions {
+            smoothing: MORPH_SMOOTHING,
+            ..SkinOptions::paper(canonical)
         }
     }
 }
@@ -440,14 +455,13 @@ impl SkinRbf {
             .map(|(z, smoother)| {
                 let values: Vec<DVec3> =
                     z.centres.iter().map(|c| self.displacement(c, t)).collect();
-                let rbf = smoother.solve(&values).map_err(|source| SkinError::Zone {
-                    zone: format!("{}", z.zone),
-                    source,
-                })?;
-                Ok(z.centres[..z.own]
-                    .iter()
-                    .map(|c| (*c, rbf.at(self.centre_rest(c))))
-                    .collect())
+                let at = smoother
+                    .at_centres(&values)
+                    .map_err(|source| SkinError::Zone {
+                        zone: format!("{}", z.zone),
+                        source,
+                    })?;
+                Ok(z.centres[..z.own].iter().copied().zip(at).collect())
             })
             .collect::<Result<_, SkinError>>()?;
         let mut out = t.clone();

@@ -107,6 +107,8 @@ pub struct RbfSystem {
     frame: PolyFrame,
     /// Diagonal added to K when it was not numerically positive definite (0 when exact).
     ridge: f64,
+    /// Per centre, everything added to K's diagonal: its smoothing and the ridge.
+    diagonal: Vec<f64>,
     factor: Factor,
 }
 
@@ -219,12 +221,16 @@ impl RbfSystem {
             (Factor::Lu(lu), 0.0)
         };
         clear_upper();
+        let diagonal = (0..n)
+            .map(|i| smoothing.get(i).copied().unwrap_or(0.0) * unit + ridge)
+            .collect();
         Ok(RbfSystem {
             centres: centres.to_vec(),
             kernel,
             affine,
             frame,
             ridge,
+            diagonal,
             factor,
         })
     }
@@ -242,6 +248,20 @@ impl RbfSystem {
     /// The diagonal regularisation that was needed (0 for an exact interpolant).
     pub fn ridge(&self) -> f64 {
         self.ridge
+    }
+
+    /// The interpolant through `values` ([`RbfSystem::solve`]) at its own centres,
+    /// without a kernel evaluated: (K + D)c + Pa = u gives Kc + Pa = u − Dc, with D the
+    /// diagonal the smoothing and the ridge added. For an exact system these are `values`
+    /// (up to the ridge's share, when one was needed).
+    pub fn at_centres(&self, values: &[DVec3]) -> Result<Vec<DVec3>, RbfError> {
+        let rbf = self.solve(values)?;
+        Ok(values
+            .iter()
+            .zip(&rbf.weights)
+            .zip(&self.diagonal)
+            .map(|((v, w), d)| *v - *w * *d)
+            .collect())
     }
 
     /// Solves for the interpolant that takes `values[i]` at centre `i` (O(n²): the

@@ -305,3 +305,28 @@ fn smoothing_spreads_a_push_between_close_centres_instead_of_folding_the_strip()
         Err(RbfError::BadSmoothing { index: 0 })
     ));
 }
+
+/// The interpolant at its own centres from the system's diagonal alone is the interpolant
+/// evaluated there, for every kernel (the multiquadric's LU included), smoothed and exact.
+#[test]
+fn values_at_the_centres_need_no_kernel_evaluated() {
+    let centres = cloud(60, 7);
+    let values: Vec<DVec3> = centres.iter().map(|p| field(*p)).collect();
+    let smoothing: Vec<f64> = (0..60).map(|i| 0.05 * (i % 5) as f64).collect();
+    for name in KERNEL_NAMES {
+        let kernel = Kernel::named(name, 0.6).expect("kernel");
+        for l in [&[][..], &smoothing[..]] {
+            let system = RbfSystem::smoothing(&centres, kernel, true, l).expect("system");
+            let rbf = system.solve(&values).expect("solve");
+            let at = system.at_centres(&values).expect("at centres");
+            for (c, a) in centres.iter().zip(&at) {
+                let want = rbf.at(*c);
+                assert!(
+                    (want - *a).length() < 1e-9 * (1.0 + want.length()),
+                    "{name}, smoothing {}: {a} where the interpolant is {want}",
+                    !l.is_empty()
+                );
+            }
+        }
+    }
+}
