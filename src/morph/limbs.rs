@@ -57,8 +57,8 @@ const COUPLED: f64 = 0.05;
 /// The neck's markers are left-right pairs (atlas wings, C3, C6), which cannot see a
 /// flexion about the line between them, so without it the links between zig-zagged 4-6°
 /// each way on a target whose neck did not move; a neck bends, lowers and turns over
-/// several joints in one sense (horse-anatomy §1.4). C7's turn on T1, where a lowered
-/// neck bends most, is not held to C6's.
+/// several joints in one sense (horse-anatomy §1.4). Every joint from C7 on T1 to C1 on
+/// C2 is held to its neighbours'; the skull's turn on the atlas (the poll) is not.
 const NECK_SMOOTH: f64 = 0.1;
 
 /// The middle carpal joint's flexion as a share of the antebrachiocarpal's: most of the
