@@ -49,7 +49,7 @@ pub struct AnimateArgs {
     /// it walks, a fraction of the kernel's value at 0 (0-1; 0, the paper's, meets each
     /// exactly). Met exactly, the chest behind a swinging foreleg folds over the ribs
     /// (docs/morph.md, "The chest behind a stepping foreleg").
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = super::args::within(0.0, 1.0, ""))]
     pub smoothing: f64,
 }
 
@@ -71,12 +71,6 @@ pub fn run(args: &AnimateArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let layers = crate::glb::Layers::parse(&args.layers)
         .map_err(|e| anyhow::anyhow!("--layers {}: {e}", args.layers))?;
     let model = paths::load_model(&args.model)?;
-    if !(args.smoothing.is_finite() && (0.0..=1.0).contains(&args.smoothing)) {
-        anyhow::bail!(
-            "--smoothing {}: give a fraction between 0 (exact) and 1",
-            args.smoothing
-        );
-    }
     let options = SkinOptions {
         smoothing: args.smoothing,
         ..SkinOptions::paper(&model)

@@ -52,7 +52,11 @@ pub struct MorphArgs {
     pub include_markers: bool,
     /// How much the skin smooths the soft tissue's and muscles' feature points, 0 (the
     /// paper's exact interpolation) to 1.
-    #[arg(long, default_value_t = crate::morph::skin::MORPH_SMOOTHING)]
+    #[arg(
+        long,
+        default_value_t = crate::morph::skin::MORPH_SMOOTHING,
+        value_parser = super::args::within(0.0, 1.0, "")
+    )]
     pub smoothing: f64,
     /// Reflect the markers (x negated) before the morph: for a digitizer whose frame is
     /// left-handed, which the morph refuses as a mirror image.
@@ -99,11 +103,6 @@ impl MorphArgs {
                 crate::rbf::KERNEL_NAMES.join(", ")
             )
         })?;
-        anyhow::ensure!(
-            self.smoothing.is_finite() && (0.0..=1.0).contains(&self.smoothing),
-            "--smoothing {}: give a fraction between 0 (exact) and 1",
-            self.smoothing
-        );
         Ok(SkinOptions {
             kernel,
             affine: !self.no_affine,

@@ -95,8 +95,9 @@ pub const PAPER_SHAPE: f64 = 50.0 / 300.0;
 
 /// How much a morph smooths the soft tissue's and muscles' feature points
 /// ([`SkinOptions::smoothing`]): against the paper's exact interpolation it lowers the
-/// posture table's marker r.m.s. in every posture and its torn edges and new folds by a
-/// third to a half (docs/morph.md, "A smoothed skin by default").
+/// posture table's marker r.m.s. in 34 of 37 postures (the others keep theirs) and its
+/// torn edges and new folds from 7 and 60 to 4 and 37 (docs/morph.md, "A smoothed skin by
+/// default").
 pub const MORPH_SMOOTHING: f64 = 0.2;
 
 impl SkinOptions {
