@@ -285,20 +285,19 @@ fn walks_with_nothing_through_its_skin(name: &str, model: &Path, fps: &str, dir:
     );
 }
 
+/// `canter synth` with `args` into `dir`, then its markers morphed: the morphed model.
+fn synth_and_morph(dir: &Path, args: &[&str]) -> std::path::PathBuf {
+    let o = canter(dir, &[&["synth"], args, &["--out", "t"]].concat());
+    assert!(o.status.success(), "synth {args:?}: {}", stderr(&o));
+    let o = canter(dir, &["morph", "--markers", "t/markers.csv", "--out", "m"]);
+    assert!(o.status.success(), "morph {args:?}: {}", stderr(&o));
+    dir.join("m/morphed.glb")
+}
+
 /// A preset's synthetic horse (seed 5) morphed from its markers, and its walk.
 fn preset_walks_with_nothing_through_its_skin(preset: &str) {
     let tmp = tempdir();
-    let o = canter(
-        tmp.path(),
-        &["synth", "--preset", preset, "--seed", "5", "--out", "t"],
-    );
-    assert!(o.status.success(), "synth {preset}: {}", stderr(&o));
-    let o = canter(
-        tmp.path(),
-        &["morph", "--markers", "t/markers.csv", "--out", "m"],
-    );
-    assert!(o.status.success(), "morph {preset}: {}", stderr(&o));
-    let model = tmp.path().join("m/morphed.glb");
+    let model = synth_and_morph(tmp.path(), &["--preset", preset, "--seed", "5"]);
     walks_with_nothing_through_its_skin(preset, &model, "30", tmp.path());
 }
 
@@ -329,20 +328,10 @@ fn nothing_pokes_through_a_morphed_draft_horses_walking_skin() {
 #[test]
 fn nothing_pokes_through_the_walking_skin_of_a_horse_measured_in_another_posture() {
     let tmp = tempdir();
-    let o = canter(
-        tmp.path(),
-        &["synth", "--pose", "random", "--seed", "11", "--out", "t"],
-    );
-    assert!(o.status.success(), "synth posed: {}", stderr(&o));
-    let o = canter(
-        tmp.path(),
-        &["morph", "--markers", "t/markers.csv", "--out", "m"],
-    );
-    assert!(o.status.success(), "morph posed: {}", stderr(&o));
+    let model = synth_and_morph(tmp.path(), &["--pose", "random", "--seed", "11"]);
     // At half the frame rate, to keep the suite's time: every other frame of the same
     // stride (0.2 mm; at 30 fps, by hand, 2.5 mm: the hind digital extensor in a frame
     // this skips).
-    let model = tmp.path().join("m/morphed.glb");
     walks_with_nothing_through_its_skin("posed", &model, "15", tmp.path());
 }
 
