@@ -105,9 +105,10 @@ fn a_flexed_knee_and_a_walk_frame_keep_the_skin_whole() {
     // ground cut them) one edge inside the knee is torn (6.1x), where it was whole; the
     // issue's target is none. Since the limb fit measures the limbs' lengths the walk
     // frame has 11 new folds (at most 10 before; the posture example's walk:0.35, a pony
-    // on the full grid, has 5 where it had 6).
+    // on the full grid, has 5 where it had 6). Since the folds the rigid relaxation leaves
+    // are smoothed out, the knee is whole (its worst edge 2.4x) and the walk frame has 6.
     for (posture, max_torn, max_folds, max_ratio) in
-        [("knee-flexed", 1, 10, 6.5), ("walk:0.35", 0, 11, 4.0)]
+        [("knee-flexed", 0, 0, 3.0), ("walk:0.35", 0, 6, 3.5)]
     {
         let s = posed(posture, 3, 2.0);
         let run = morph(s.markers.iter().map(|p| Some(*p)).collect(), posture);

@@ -222,6 +222,9 @@ pub struct SkinRbf {
     /// Skin vertices the mend never moves: the markers, when the interpolants pin them to
     /// the measured points ([`SkinOptions::include_markers`]).
     pinned: Vec<bool>,
+    /// Skin vertices that are markers: the mend of a fold keeps them where the
+    /// interpolants put them.
+    markers: Vec<bool>,
     /// The rest skin's largest extent, metres: the body's size for [`SINGLE_TOLERANCE`].
     extent: f64,
 }
@@ -364,14 +367,17 @@ impl SkinRbf {
                 })
             })
             .collect::<Result<_, SkinError>>()?;
-        let mut pinned = vec![false; skin.mesh.positions.len()];
-        if options.include_markers {
-            for m in &canonical.markers {
-                if let Some(p) = pinned.get_mut(m.vertex as usize) {
-                    *p = true;
-                }
+        let mut markers = vec![false; skin.mesh.positions.len()];
+        for m in &canonical.markers {
+            if let Some(p) = markers.get_mut(m.vertex as usize) {
+                *p = true;
             }
         }
+        let pinned = if options.include_markers {
+            markers.clone()
+        } else {
+            vec![false; skin.mesh.positions.len()]
+        };
         let extent = skin
             .mesh
             .bounds()
@@ -396,13 +402,14 @@ impl SkinRbf {
             check: std::sync::OnceLock::new(),
             relax: std::sync::OnceLock::new(),
             pinned,
+            markers,
             extent,
         })
     }
 
     /// Mends a morphed or posed skin (`positions`, the canonical's vertex order) where it
-    /// is torn or nearly so ([`crate::morph::skin_relax`]); markers pinned by
-    /// [`SkinOptions::include_markers`] stay put.
+    /// is torn or nearly so or folded ([`crate::morph::skin_relax`]); markers pinned by
+    /// [`SkinOptions::include_markers`] stay put, and the folds' mend keeps every marker.
     pub fn mend(&self, positions: &mut [DVec3]) -> crate::morph::skin_relax::Mended {
         let check = self
             .check
@@ -410,7 +417,7 @@ impl SkinRbf {
         let relax = self
             .relax
             .get_or_init(|| crate::morph::skin_relax::SkinRelax::new(&self.skin.mesh));
-        relax.mend(check, positions, &self.pinned)
+        relax.mend_and_unfold(check, positions, &self.pinned, &self.markers)
     }
 
     /// The canonical skin the interpolants were built on.

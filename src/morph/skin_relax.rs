@@ -28,6 +28,19 @@ const RINGS: [usize; 3] = [6, 12, 24];
 /// not make the skin better is undone, and ends the mend.
 const PASSES: usize = 4;
 
+/// Rings around a group of folds left after the rigid relaxation that are smoothed,
+/// tried in turn ([`SkinRelax::unfold`]); the relaxation after takes [`RINGS`]' first
+/// more.
+const FOLD_RINGS: [usize; 5] = [2, 4, 8, 16, 32];
+
+/// Folds within this many edges of each other are mended as one.
+const FOLD_GAP: usize = 4;
+
+/// Smoothing sweeps over a fold's region (a move travels about a ring a sweep). On four
+/// posed morphs (walk 0.1 and 0.6, grazing, barn) 20 sweeps left 8 folds and a torn edge,
+/// 60 left 6 folds, 150 left 4 and a torn edge (docs/morph.md).
+const FOLD_SWEEPS: usize = 60;
+
 /// How far each global sweep moves a vertex towards where its neighbours put it: damped,
 /// since the undamped Jacobi sweep overshoots around a fold.
 const STEP: f64 = 0.6;
@@ -132,7 +145,7 @@ impl SkinRelax {
     }
 
     /// Mends `positions` (the rest skin's vertex order) where `check` finds suspect edges
-    /// or new folds; vertices flagged in `pinned` never move.
+    /// or new folds, as rigidly as possible; vertices flagged in `pinned` never move.
     pub fn mend(&self, check: &SkinCheck, positions: &mut [DVec3], pinned: &[bool]) -> Mended {
         let mut seen = inspect_for(check, positions, 0);
         let mut done = Mended {
@@ -163,6 +176,128 @@ impl SkinRelax {
         }
         done.quality = seen.quality;
         done
+    }
+
+    /// [`SkinRelax::mend`], then [`SkinRelax::unfold`] where folds are left; vertices in
+    /// `held` move only with the rigid rounds (markers, whose places the report measures).
+    /// A morph's skin is mended so; an animation's frames only rigidly, since on the
+    /// canonical's walk the unfolding cost 40 % more time a frame for one fold less in the
+    /// worst frame (docs/benchmarks.md).
+    pub fn mend_and_unfold(
+        &self,
+        check: &SkinCheck,
+        positions: &mut [DVec3],
+        pinned: &[bool],
+        held: &[bool],
+    ) -> Mended {
+        let mut done = self.mend(check, positions, pinned);
+        if positions.len() == self.rest.len() && done.quality.new_folds > 0 {
+            let flag = |f: &[bool], v: usize| f.get(v).copied().unwrap_or(false);
+            let kept: Vec<bool> = (0..positions.len())
+                .map(|v| flag(pinned, v) || flag(held, v))
+                .collect();
+            done.quality = self.unfold(check, positions, &kept, done.quality, &mut done);
+        }
+        done
+    }
+
+    /// Mends the folds the rigid relaxation left. Where a swung forearm's skin meets the
+    /// chest's, the zone interpolants ring: a vertex's neighbours 1 cm away are displaced
+    /// 3 cm differently, and the relaxation settles in the folded shape. Around each group
+    /// of folds the displacement is smoothed (the rest shape kept), then the skin around
+    /// relaxed rigidly from there; each ring of [`FOLD_RINGS`] in turn until one leaves
+    /// fewer folds and no more torn edges. Returns the skin's quality after.
+    fn unfold(
+        &self,
+        check: &SkinCheck,
+        positions: &mut [DVec3],
+        pinned: &[bool],
+        mut quality: SkinQuality,
+        done: &mut Mended,
+    ) -> SkinQuality {
+        let seen = check.inspect(positions, f64::INFINITY, true);
+        let median = seen.median_ratio;
+        for cluster in self.clusters(&seen.suspects, FOLD_GAP) {
+            for rings in FOLD_RINGS {
+                let region = self.grow(&cluster, rings);
+                let kept = positions.to_vec();
+                let moved = self.smooth_displacement(positions, &region, pinned);
+                let around = self.grow(&cluster, rings + RINGS[0]);
+                self.relax(positions, &around, pinned, median, rings + RINGS[0]);
+                let now = check.of(positions);
+                if now.new_folds < quality.new_folds && now.torn_edges <= quality.torn_edges {
+                    quality = now;
+                    done.relaxed += moved;
+                    done.rounds += 1;
+                    break;
+                }
+                positions.copy_from_slice(&kept);
+            }
+            if quality.new_folds == 0 {
+                break;
+            }
+        }
+        quality
+    }
+
+    /// `seeds` (sorted) in groups: two seeds within `gap` edges of each other are in one.
+    fn clusters(&self, seeds: &[u32], gap: usize) -> Vec<Vec<u32>> {
+        let is_seed = |v: u32| seeds.binary_search(&v).is_ok();
+        let mut group = vec![usize::MAX; self.rest.len()];
+        // Edges to the group's nearest seed, for the vertices a group has reached.
+        let mut dist = vec![usize::MAX; self.rest.len()];
+        let mut out: Vec<Vec<u32>> = Vec::new();
+        for &s in seeds {
+            if group[s as usize] != usize::MAX {
+                continue;
+            }
+            let k = out.len();
+            let mut members = Vec::new();
+            let mut front = std::collections::VecDeque::from([s]);
+            (group[s as usize], dist[s as usize]) = (k, 0);
+            while let Some(v) = front.pop_front() {
+                if is_seed(v) && !members.contains(&v) {
+                    members.push(v);
+                }
+                for &u in &self.neighbours[v as usize] {
+                    let du = if is_seed(u) { 0 } else { dist[v as usize] + 1 };
+                    let nearer = group[u as usize] != k || du < dist[u as usize];
+                    if du <= gap && nearer {
+                        (group[u as usize], dist[u as usize]) = (k, du);
+                        front.push_back(u);
+                    }
+                }
+            }
+            out.push(members);
+        }
+        out
+    }
+
+    /// Sweeps that move each free vertex of `region` to its rest place plus the mean of its
+    /// neighbours' displacements: the displacement smoothed, the rest shape kept. Returns
+    /// how many vertices moved.
+    fn smooth_displacement(&self, p: &mut [DVec3], region: &[bool], pinned: &[bool]) -> usize {
+        let free = self.free(region, pinned);
+        for _ in 0..FOLD_SWEEPS {
+            let snapshot: &[DVec3] = p;
+            let moved: Vec<DVec3> = free
+                .par_iter()
+                .map(|&v| {
+                    let nb = &self.neighbours[v];
+                    let sum = nb
+                        .iter()
+                        .map(|&u| snapshot[u as usize] - self.rest[u as usize])
+                        .sum::<DVec3>();
+                    self.rest[v] + sum / nb.len().max(1) as f64
+                })
+                .collect();
+            for (&v, q) in free.iter().zip(moved) {
+                if q.is_finite() {
+                    p[v] = p[v].lerp(q, 0.5);
+                }
+            }
+        }
+        free.len()
     }
 
     /// The rounds of one pass ([`RINGS`]) from what `seen` found; returns what the last
@@ -355,6 +490,79 @@ mod tests {
             .map(|(a, b)| a.distance(*b))
             .fold(0.0, f64::max);
         assert!(worst < 3.0 * r, "moved {worst} m for a ring of {r} m");
+    }
+
+    #[test]
+    fn a_crumpled_patch_is_unfolded_and_nothing_far_moves() {
+        let c = crate::glb::test_canonical();
+        let rest = &c.skin.mesh;
+        let check = SkinCheck::new(rest);
+        let relax = SkinRelax::new(rest);
+        // Each vertex within 3 cm of a centre pushed in or out along its normal by turns,
+        // as a ringing interpolant displaces it: triangles flip over.
+        let centre = 4000usize;
+        let normals = rest.vertex_normals();
+        let mut p = rest.positions.clone();
+        let mut pushed = 0;
+        for (v, q) in p.iter_mut().enumerate() {
+            let d = rest.positions[v].distance(rest.positions[centre]);
+            if d < 0.03 {
+                let sign = if v % 2 == 0 { 1.0 } else { -1.0 };
+                *q += normals[v] * (sign * 0.012 * (1.0 - d / 0.03));
+                pushed += 1;
+            }
+        }
+        let q = check.of(&p);
+        assert!(
+            q.new_folds >= 3 && q.torn_edges == 0,
+            "{q:?} ({pushed} pushed)"
+        );
+        let before = p.clone();
+        // A vertex at the patch's edge held (a marker): it stays where it was.
+        let held = (0..p.len())
+            .find(|&v| {
+                let d = rest.positions[v].distance(rest.positions[centre]);
+                (0.024..0.028).contains(&d)
+            })
+            .unwrap();
+        let mut pinned = vec![false; p.len()];
+        pinned[held] = true;
+        let mut done = Mended::default();
+        let after = relax.unfold(&check, &mut p, &pinned, q, &mut done);
+        assert_eq!(p[held], before[held], "the held vertex moved");
+        assert_eq!(after, check.of(&p));
+        assert!(after.whole(), "{after:?} from {q:?}");
+        assert!(done.rounds > 0 && done.relaxed > 0, "{done:?}");
+        // Only the patch and the rings around it move.
+        for (v, (a, b)) in p.iter().zip(&before).enumerate() {
+            if rest.positions[v].distance(rest.positions[centre]) > 0.6 {
+                assert_eq!(a, b, "vertex {v} far from the patch moved");
+            }
+        }
+    }
+
+    #[test]
+    fn folds_near_each_other_are_one_group_and_far_ones_two() {
+        let c = crate::glb::test_canonical();
+        let relax = SkinRelax::new(&c.skin.mesh);
+        let a = 4000u32;
+        // Three edges away from `a`, and far away.
+        let (two, three) = (relax.grow(&[a], 2), relax.grow(&[a], 3));
+        let near = (0..three.len()).find(|&v| three[v] && !two[v]).unwrap() as u32;
+        let far = (a + 40_000) % c.skin.mesh.positions.len() as u32;
+        let mut seeds = vec![a, near, far];
+        seeds.sort_unstable();
+        let mut groups = relax.clusters(&seeds, FOLD_GAP);
+        for g in &mut groups {
+            g.sort_unstable();
+        }
+        groups.sort();
+        let mut together = vec![a, near];
+        together.sort_unstable();
+        let mut want = vec![together, vec![far]];
+        want.sort();
+        assert_eq!(groups, want);
+        assert_eq!(relax.clusters(&seeds, 0).len(), 3);
     }
 
     #[test]
