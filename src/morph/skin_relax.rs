@@ -178,8 +178,9 @@ impl SkinRelax {
         done
     }
 
-    /// [`SkinRelax::mend`], then [`SkinRelax::unfold`] where folds are left; vertices in
-    /// `held` move only with the rigid rounds (markers, whose places the report measures).
+    /// [`SkinRelax::mend`], then [`SkinRelax::unfold`] where folds or tears are left;
+    /// vertices in `held` move only with the rigid rounds (markers, whose places the
+    /// report measures).
     /// A morph's skin is mended so; an animation's frames only rigidly, since on the
     /// canonical's walk the unfolding cost 40 % more time a frame for one fold less in the
     /// worst frame (docs/benchmarks.md).
@@ -191,7 +192,7 @@ impl SkinRelax {
         held: &[bool],
     ) -> Mended {
         let mut done = self.mend(check, positions, pinned);
-        if positions.len() == self.rest.len() && done.quality.new_folds > 0 {
+        if positions.len() == self.rest.len() && !done.quality.whole() {
             let flag = |f: &[bool], v: usize| f.get(v).copied().unwrap_or(false);
             let kept: Vec<bool> = (0..positions.len())
                 .map(|v| flag(pinned, v) || flag(held, v))
@@ -201,12 +202,13 @@ impl SkinRelax {
         done
     }
 
-    /// Mends the folds the rigid relaxation left. Where a swung forearm's skin meets the
-    /// chest's, the zone interpolants ring: a vertex's neighbours 1 cm away are displaced
-    /// 3 cm differently, and the relaxation settles in the folded shape. Around each group
-    /// of folds the displacement is smoothed (the rest shape kept), then the skin around
-    /// relaxed rigidly from there; each ring of [`FOLD_RINGS`] in turn until one leaves
-    /// fewer folds and no more torn edges. Returns the skin's quality after.
+    /// Mends the folds and tears the rigid relaxation left. Where a swung forearm's skin
+    /// meets the chest's, the zone interpolants ring: a vertex's neighbours 1 cm away are
+    /// displaced 3 cm differently, and the relaxation settles in the folded shape. Around
+    /// each group of folds and torn edges the displacement is smoothed (the rest shape
+    /// kept), then the skin around relaxed rigidly from there; each ring of [`FOLD_RINGS`]
+    /// in turn until one leaves fewer of the group's kind (folds, then torn edges) and no
+    /// more of the other. Returns the skin's quality after.
     fn unfold(
         &self,
         check: &SkinCheck,
@@ -215,26 +217,40 @@ impl SkinRelax {
         mut quality: SkinQuality,
         done: &mut Mended,
     ) -> SkinQuality {
-        let seen = check.inspect(positions, f64::INFINITY, true);
-        let median = seen.median_ratio;
-        for cluster in self.clusters(&seen.suspects, FOLD_GAP) {
-            for rings in FOLD_RINGS {
-                let region = self.grow(&cluster, rings);
-                let kept = positions.to_vec();
-                let moved = self.smooth_displacement(positions, &region, pinned);
-                let around = self.grow(&cluster, rings + RINGS[0]);
-                self.relax(positions, &around, pinned, median, rings + RINGS[0]);
-                let now = check.of(positions);
-                if now.new_folds < quality.new_folds && now.torn_edges <= quality.torn_edges {
-                    quality = now;
-                    done.relaxed += moved;
-                    done.rounds += 1;
-                    break;
+        // The folds first, then the torn edges that are left. Taken both at once, a group
+        // whose tear was mended while its fold stayed was done with, and the coarse 90°
+        // knee of tests/posture.rs kept 2 folds that this order mends.
+        for tears in [false, true] {
+            let seen = if tears {
+                check.inspect(positions, TEAR_RATIO, false)
+            } else {
+                check.inspect(positions, f64::INFINITY, true)
+            };
+            let median = seen.median_ratio;
+            for cluster in self.clusters(&seen.suspects, FOLD_GAP) {
+                for rings in FOLD_RINGS {
+                    let region = self.grow(&cluster, rings);
+                    let kept = positions.to_vec();
+                    let moved = self.smooth_displacement(positions, &region, pinned);
+                    let around = self.grow(&cluster, rings + RINGS[0]);
+                    self.relax(positions, &around, pinned, median, rings + RINGS[0]);
+                    let now = check.of(positions);
+                    let (folds, torn) = (
+                        (now.new_folds, quality.new_folds),
+                        (now.torn_edges, quality.torn_edges),
+                    );
+                    let (mended, kept_whole) = if tears { (torn, folds) } else { (folds, torn) };
+                    if mended.0 < mended.1 && kept_whole.0 <= kept_whole.1 {
+                        quality = now;
+                        done.relaxed += moved;
+                        done.rounds += 1;
+                        break;
+                    }
+                    positions.copy_from_slice(&kept);
                 }
-                positions.copy_from_slice(&kept);
-            }
-            if quality.new_folds == 0 {
-                break;
+                if quality.whole() {
+                    return quality;
+                }
             }
         }
         quality
