@@ -272,7 +272,8 @@ impl SkinRelax {
             let mut front = std::collections::VecDeque::from([s]);
             (group[s as usize], dist[s as usize]) = (k, 0);
             while let Some(v) = front.pop_front() {
-                if is_seed(v) && !members.contains(&v) {
+                // A seed is reached at distance 0 and never nearer: once each.
+                if is_seed(v) {
                     members.push(v);
                 }
                 for &u in &self.neighbours[v as usize] {
